@@ -1,0 +1,497 @@
+"""The OpenCL engine: devices, program builds and the one shared launcher.
+
+Nothing here touches OpenCL at import time. The default device is chosen on first use: the
+``CLINTERP_DEVICE`` environment variable when set (an index into :func:`devices` or a substring of
+"platform / device name"), else the first GPU, else the first CPU device (PoCL).
+
+Every evaluator moves its data through :func:`launch`, which normalises arrays once, splits the
+points into chunks that fit the device, avoids copies on CPU devices (``USE_HOST_PTR``) and
+returns numpy arrays.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ._validate import check_int
+from .errors import DeviceCapabilityError, KernelBuildError, NoOpenCLError
+
+__all__ = [
+    "OUTSIDE_CODES",
+    "DeviceInfo",
+    "Runtime",
+    "default_chunk",
+    "devices",
+    "get_runtime",
+    "kernel_source",
+    "launch",
+]
+
+#: integer codes of the ``outside=`` rules passed to kernels (see kernels/common.h)
+OUTSIDE_CODES = {"extrapolate": 0, "clamp": 1, "nan": 2}
+
+_INSTALL_HINT = (
+    "clinterp needs an OpenCL platform. For a CPU implementation from PyPI, run "
+    "`pip install 'clinterp[pocl]'` (it installs pocl-binary-distribution); for a GPU, install "
+    "your vendor's OpenCL driver (ICD)."
+)
+
+#: default number of points per chunk (bounded further by the device's maximum allocation)
+DEFAULT_CHUNK = 1 << 22
+
+
+def _cl() -> Any:
+    try:
+        import pyopencl as cl
+    except ImportError as exc:  # pragma: no cover - pyopencl is a hard dependency
+        raise NoOpenCLError(f"pyopencl is not importable ({exc}). {_INSTALL_HINT}") from exc
+    return cl
+
+
+@dataclass(frozen=True)
+class DeviceInfo:
+    """Description of one OpenCL device.
+
+    Attributes
+    ----------
+    index : int
+        Position in :func:`devices` (usable as ``device=index`` or ``CLINTERP_DEVICE=index``).
+    platform : str
+        Platform name.
+    name : str
+        Device name.
+    type : str
+        ``"GPU"``, ``"CPU"``, ``"ACCELERATOR"`` or ``"OTHER"``.
+    fp64 : bool
+        Whether the device supports double precision.
+    global_mem_bytes : int
+        Global memory size.
+    max_alloc_bytes : int
+        Largest single buffer the device allows.
+    compute_units : int
+        Number of compute units.
+    version : str
+        OpenCL version string of the device.
+    driver : str
+        Driver version.
+    """
+
+    index: int
+    platform: str
+    name: str
+    type: str
+    fp64: bool
+    global_mem_bytes: int
+    max_alloc_bytes: int
+    compute_units: int
+    version: str
+    driver: str
+
+    def __str__(self) -> str:
+        gib = self.global_mem_bytes / 2**30
+        return (
+            f"[{self.index}] {self.platform} / {self.name} ({self.type}, "
+            f"{self.compute_units} CU, {gib:.1f} GiB, fp64={'yes' if self.fp64 else 'no'})"
+        )
+
+
+def _type_name(cl: Any, t: int) -> str:
+    if t & cl.device_type.GPU:
+        return "GPU"
+    if t & cl.device_type.CPU:
+        return "CPU"
+    if t & cl.device_type.ACCELERATOR:
+        return "ACCELERATOR"
+    return "OTHER"
+
+
+def _all_devices() -> list[Any]:
+    cl = _cl()
+    try:
+        platforms = cl.get_platforms()
+    except cl.Error as exc:
+        raise NoOpenCLError(f"no OpenCL platform found ({exc}). {_INSTALL_HINT}") from None
+    out = []
+    for p in platforms:
+        try:
+            out.extend(p.get_devices())
+        except cl.Error:  # a platform with no devices
+            continue
+    if not out:
+        raise NoOpenCLError(f"OpenCL platforms exist but expose no device. {_INSTALL_HINT}")
+    return out
+
+
+def _has_fp64(dev: Any) -> bool:
+    try:
+        return bool(dev.double_fp_config) or "cl_khr_fp64" in dev.extensions
+    except Exception:  # pragma: no cover - very old drivers
+        return "cl_khr_fp64" in dev.extensions
+
+
+def _info(index: int, dev: Any) -> DeviceInfo:
+    cl = _cl()
+    return DeviceInfo(
+        index=index,
+        platform=dev.platform.name.strip(),
+        name=dev.name.strip(),
+        type=_type_name(cl, dev.type),
+        fp64=_has_fp64(dev),
+        global_mem_bytes=int(dev.global_mem_size),
+        max_alloc_bytes=int(dev.max_mem_alloc_size),
+        compute_units=int(dev.max_compute_units),
+        version=dev.version.strip(),
+        driver=dev.driver_version.strip(),
+    )
+
+
+def devices() -> list[DeviceInfo]:
+    """List the OpenCL devices of every platform.
+
+    Returns
+    -------
+    list of DeviceInfo
+        One entry per device, in platform order.
+
+    Raises
+    ------
+    NoOpenCLError
+        When no OpenCL platform is installed (with instructions to get one).
+    """
+    return [_info(i, d) for i, d in enumerate(_all_devices())]
+
+
+def _select(spec: int | str) -> Any:
+    devs = _all_devices()
+    if isinstance(spec, int) or (isinstance(spec, str) and spec.strip().isdigit()):
+        i = int(spec)
+        if not 0 <= i < len(devs):
+            raise NoOpenCLError(
+                f"device index {i} out of range: {len(devs)} device(s) available: "
+                + "; ".join(str(_info(j, d)) for j, d in enumerate(devs))
+            )
+        return devs[i]
+    needle = spec.strip().lower()
+    for d in devs:
+        if needle in f"{d.platform.name} / {d.name}".lower():
+            return d
+    raise NoOpenCLError(
+        f"no OpenCL device matches {spec!r}; available: "
+        + "; ".join(str(_info(j, d)) for j, d in enumerate(devs))
+    )
+
+
+def _default_device() -> Any:
+    env = os.environ.get("CLINTERP_DEVICE", "").strip()
+    if env:
+        return _select(env)
+    cl = _cl()
+    devs = _all_devices()
+    for want in (cl.device_type.GPU, cl.device_type.CPU):
+        for d in devs:
+            if d.type & want:
+                return d
+    return devs[0]
+
+
+class Runtime:
+    """A device with its context, in-order profiling queue and program cache.
+
+    One :class:`Runtime` exists per device (see :func:`get_runtime`); programs are built once per
+    (source, dtype, compile-time constants) and reused.
+    """
+
+    def __init__(self, device: Any, context: Any = None, queue: Any = None) -> None:
+        cl = _cl()
+        self.device = device
+        self.context = context if context is not None else cl.Context([device])
+        if queue is None:
+            queue = cl.CommandQueue(
+                self.context, device, properties=cl.command_queue_properties.PROFILING_ENABLE
+            )
+        self.queue = queue
+        self.is_cpu = bool(device.type & cl.device_type.CPU)
+        self.fp64 = _has_fp64(device)
+        self.max_alloc = int(device.max_mem_alloc_size)
+        self.max_work_group = int(device.max_work_group_size)
+        self._programs: dict[tuple, Any] = {}
+        self._lock = threading.Lock()
+
+    @property
+    def name(self) -> str:
+        return f"{self.device.platform.name.strip()} / {self.device.name.strip()}"
+
+    def __repr__(self) -> str:
+        return f"Runtime({self.name!r})"
+
+    def check_dtype(self, dtype: np.dtype) -> None:
+        """Raise :class:`DeviceCapabilityError` if the device cannot compute in ``dtype``."""
+        if np.dtype(dtype) == np.float64 and not self.fp64:
+            raise DeviceCapabilityError(
+                f"float64 requested but device {self.name!r} has no fp64 support "
+                "(cl_khr_fp64); pass float32 data or choose another device",
+                device=self.name,
+                capability="cl_khr_fp64",
+            )
+        if np.dtype(dtype) not in (np.float32, np.float64):
+            raise TypeError(f"kernels compute in float32 or float64, not {np.dtype(dtype)}")
+
+    def program(
+        self, source: str, dtype: np.dtype, defines: Mapping[str, int] | None = None
+    ) -> Any:
+        """Build (once) and return the program of ``kernels/<source>.cl``.
+
+        Parameters
+        ----------
+        source : str
+            Base name of the kernel file, e.g. ``"bspline"``.
+        dtype : dtype
+            float32 or float64; selects ``real_t``.
+        defines : mapping of str to int
+            Compile-time integer constants (validated here before they reach the compiler).
+        """
+        dtype = np.dtype(dtype)
+        self.check_dtype(dtype)
+        defs = {}
+        for key, val in sorted((defines or {}).items()):
+            if not key.isidentifier():
+                raise ValueError(f"invalid compile-time constant name {key!r}")
+            defs[key] = check_int(val, key)
+        cache_key = (source, dtype.str, tuple(defs.items()))
+        with self._lock:
+            prog = self._programs.get(cache_key)
+            if prog is not None:
+                return prog
+            options = [f"-DREAL_IS_DOUBLE={int(dtype == np.float64)}"]
+            options += [f"-D{k}={v}" for k, v in defs.items()]
+            text = kernel_source(source)
+            cl = _cl()
+            try:
+                prog = cl.Program(self.context, text).build(options=options)
+            except cl.RuntimeError as exc:
+                log = getattr(exc, "what", lambda: str(exc))()
+                raise KernelBuildError(f"{source}.cl", options, str(log), exc) from exc
+            self._programs[cache_key] = prog
+            return prog
+
+
+def _kernel_dirs() -> list[Path]:
+    here = Path(__file__).resolve().parent
+    # installed wheel: clinterp/kernels; editable checkout: <repo>/kernels
+    return [here / "kernels", here.parent / "kernels"]
+
+
+def kernel_dir() -> Path:
+    """The directory holding the kernel sources (wheel install or editable checkout)."""
+    for d in _kernel_dirs():
+        if (d / "common.h").is_file():
+            return d
+    raise FileNotFoundError(
+        "clinterp's kernel sources were not found in " + ", ".join(map(str, _kernel_dirs()))
+    )
+
+
+@lru_cache(maxsize=None)
+def kernel_source(source: str) -> str:
+    """Text of ``kernels/<source>.cl`` with ``common.h`` prepended."""
+    d = kernel_dir()
+    path = d / f"{source}.cl"
+    if not path.is_file():
+        raise FileNotFoundError(f"no kernel file {path}")
+    common = (d / "common.h").read_text()
+    return f"{common}\n#line 1 \"{source}.cl\"\n{path.read_text()}"
+
+
+_RUNTIMES: dict[int, Runtime] = {}
+_RT_LOCK = threading.Lock()
+
+
+def get_runtime(device: Any = None) -> Runtime:
+    """Resolve ``device=`` into a :class:`Runtime`.
+
+    Parameters
+    ----------
+    device : None, int, str, pyopencl.Device, pyopencl.CommandQueue or Runtime
+        ``None`` selects the default device; an int indexes :func:`devices`; a string matches a
+        substring of "platform / device name"; a queue is used as given (its context too).
+    """
+    cl = _cl()
+    if isinstance(device, Runtime):
+        return device
+    if isinstance(device, cl.CommandQueue):
+        key = id(device)
+        with _RT_LOCK:
+            rt = _RUNTIMES.get(key)
+            if rt is None or rt.queue is not device:
+                rt = Runtime(device.device, device.context, device)
+                _RUNTIMES[key] = rt
+            return rt
+    if device is None:
+        dev = _default_device()
+    elif isinstance(device, cl.Device):
+        dev = device
+    elif isinstance(device, (int, np.integer, str)) and not isinstance(device, bool):
+        dev = _select(int(device) if not isinstance(device, str) else device)
+    else:
+        raise TypeError(
+            "device must be None, an index, a name substring, a pyopencl Device or CommandQueue, "
+            f"got {type(device).__name__}"
+        )
+    key = dev.int_ptr
+    with _RT_LOCK:
+        rt = _RUNTIMES.get(key)
+        if rt is None:
+            rt = Runtime(dev)
+            _RUNTIMES[key] = rt
+        return rt
+
+
+def default_chunk(rt: Runtime, bytes_per_point: int) -> int:
+    """Points per chunk: :data:`DEFAULT_CHUNK`, bounded by the device's largest allocation."""
+    env = os.environ.get("CLINTERP_CHUNK", "").strip()
+    chunk = int(env) if env.isdigit() and int(env) > 0 else DEFAULT_CHUNK
+    if bytes_per_point > 0:
+        chunk = min(chunk, max(1, rt.max_alloc // bytes_per_point))
+    return chunk
+
+
+def launch(
+    rt: Runtime,
+    program: Any,
+    kernel_name: str,
+    *,
+    n: int,
+    inputs: Sequence[np.ndarray] = (),
+    outputs: Sequence[tuple[tuple[int, ...], Any]] = (),
+    consts: Sequence[np.ndarray] = (),
+    scalars: Sequence[Any] = (),
+    chunk: int | None = None,
+    points_per_item: int = 1,
+    local_size: int | None = None,
+    stats: dict | None = None,
+) -> list[np.ndarray]:
+    """Run ``kernel_name`` over ``n`` points and return its per-point outputs.
+
+    The kernel is called once per chunk as
+    ``kernel(int n_chunk, inputs..., outputs..., consts..., scalars...)``.
+
+    Parameters
+    ----------
+    rt : Runtime
+        Device, context and queue.
+    program : pyopencl.Program
+        From :meth:`Runtime.program`.
+    kernel_name : str
+        Kernel function name.
+    n : int
+        Number of points.
+    inputs : sequence of ndarray
+        Per-point arrays of shape ``(n, ...)``; made C-contiguous once, then sliced per chunk.
+    outputs : sequence of (shape, dtype)
+        Trailing shape and dtype of each per-point output; allocated as ``(n, *shape)``.
+    consts : sequence of ndarray
+        Read-only tables shared by all points (uploaded once per call).
+    scalars : sequence of numpy scalars
+        Appended after the buffers (use explicit numpy types: ``np.int32``, ``np.float32``...).
+    chunk : int, optional
+        Points per chunk; default :func:`default_chunk`. Results do not depend on it.
+    points_per_item : int
+        Points handled by one work-item (the kernel's ``PPI``).
+    local_size : int, optional
+        Work-group size; default lets the implementation choose.
+    stats : dict, optional
+        Filled with ``kernel_s`` (device time of the kernels, from profiling events),
+        ``chunks`` and ``chunk``.
+
+    Returns
+    -------
+    list of ndarray
+        The outputs, shapes ``(n, *shape)``.
+    """
+    cl = _cl()
+    n = check_int(n, "n", 0)
+    ppi = check_int(points_per_item, "points_per_item", 1)
+    ins = []
+    for i, a in enumerate(inputs):
+        a = np.ascontiguousarray(a)
+        if a.shape[:1] != (n,):
+            raise ValueError(f"launch input {i} has shape {a.shape}, expected ({n}, ...)")
+        ins.append(a)
+    outs = [np.empty((n, *tuple(shape)), dtype=np.dtype(dt)) for shape, dt in outputs]
+    if stats is not None:
+        stats.update(kernel_s=0.0, chunks=0, chunk=0)
+    if n == 0:
+        return outs
+    bytes_pp = sum(a[:1].nbytes for a in ins) + sum(o[:1].nbytes for o in outs)
+    if chunk is None:
+        chunk = default_chunk(rt, bytes_pp)
+    chunk = check_int(chunk, "chunk", 1)
+    ctx, queue = rt.context, rt.queue
+    mf = cl.mem_flags
+    const_bufs = []
+    for c in consts:
+        c = np.ascontiguousarray(c)
+        if c.nbytes == 0:
+            c = np.zeros(1, dtype=c.dtype)
+        const_bufs.append(cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=c))
+    kernel = cl.Kernel(program, kernel_name)
+    events = []
+    dev_in: list[Any] = []
+    dev_out: list[Any] = []
+    if not rt.is_cpu:
+        size = min(chunk, n)
+        dev_in = [cl.Buffer(ctx, mf.READ_ONLY, max(1, a[:size].nbytes)) for a in ins]
+        dev_out = [cl.Buffer(ctx, mf.WRITE_ONLY, max(1, o[:size].nbytes)) for o in outs]
+    n_chunks = 0
+    for start in range(0, n, chunk):
+        stop = min(n, start + chunk)
+        m = stop - start
+        if rt.is_cpu:
+            # zero-copy: buffers over the host arrays' own memory
+            bin_ = [
+                cl.Buffer(ctx, mf.READ_ONLY | mf.USE_HOST_PTR, hostbuf=a[start:stop]) for a in ins
+            ]
+            bout = [
+                cl.Buffer(ctx, mf.WRITE_ONLY | mf.USE_HOST_PTR, hostbuf=o[start:stop])
+                for o in outs
+            ]
+        else:
+            for a, b in zip(ins, dev_in):
+                cl.enqueue_copy(queue, b, a[start:stop], is_blocking=False)
+            bin_, bout = dev_in, dev_out
+        items = -(-m // ppi)
+        if local_size:
+            gsize = -(-items // local_size) * local_size
+            lsize: tuple[int] | None = (local_size,)
+        else:
+            gsize, lsize = items, None
+        kernel.set_args(np.int32(m), *bin_, *bout, *const_bufs, *scalars)
+        ev = cl.enqueue_nd_range_kernel(queue, kernel, (gsize,), lsize)
+        events.append(ev)
+        if rt.is_cpu:
+            for o, b in zip(outs, bout):
+                # map/unmap makes the kernel's writes visible on the host (a no-op copy on PoCL)
+                mapped, _ = cl.enqueue_map_buffer(
+                    queue, b, cl.map_flags.READ, 0, o[start:stop].shape, o.dtype
+                )
+                mapped.base.release(queue)
+        else:
+            for o, b in zip(outs, dev_out):
+                cl.enqueue_copy(queue, o[start:stop], b, is_blocking=False)
+        n_chunks += 1
+    queue.finish()
+    if stats is not None:
+        try:
+            ks = sum((e.profile.end - e.profile.start) * 1e-9 for e in events)
+        except cl.Error:  # queue without profiling
+            ks = float("nan")
+        stats.update(kernel_s=ks, chunks=n_chunks, chunk=chunk)
+    return outs

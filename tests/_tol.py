@@ -1,0 +1,45 @@
+"""The tolerance table: one place for every kernel's float32/float64 bounds.
+
+A result ``a`` is accepted against the oracle ``e`` (computed in float64 from the same, already
+rounded, inputs) when ``|a - e| <= growth * eps(dtype) * scale``, where ``scale`` is the
+magnitude that bounds the intermediate values (for convex-combination algorithms: ``max |c|``)
+and ``growth`` is the error-growth constant derived for the algorithm (documented beside each
+entry). float64 must stay within about 1e-12 relative, i.e. growth * 2.2e-16 <= 1e-12.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+EPS = {np.dtype(np.float32): float(np.finfo(np.float32).eps),
+       np.dtype(np.float64): float(np.finfo(np.float64).eps)}
+
+#: growth(**params) per algorithm; each entry says where its bound comes from
+GROWTH: dict[str, Callable[..., float]] = {}
+
+
+def bound(kind: str, dtype: object, scale: float, **params: float) -> float:
+    """Absolute error bound for algorithm ``kind`` in ``dtype`` at magnitude ``scale``."""
+    g = GROWTH[kind](**params)
+    return g * EPS[np.dtype(dtype)] * max(float(scale), np.finfo(np.float64).tiny)
+
+
+def assert_close(actual: object, expected: object, kind: str, dtype: object,
+                 scale: float | None = None, **params: float) -> None:
+    """Assert ``actual`` matches ``expected`` within :func:`bound` (NaNs must coincide)."""
+    a = np.asarray(actual, dtype=np.float64)
+    e = np.asarray(expected, dtype=np.float64)
+    assert a.shape == e.shape, f"shape {a.shape} != expected {e.shape}"
+    na, ne = np.isnan(a), np.isnan(e)
+    assert (na == ne).all(), f"NaN pattern differs at {np.argwhere(na != ne)[:5].tolist()}"
+    if scale is None:
+        scale = float(np.max(np.abs(e[~ne]))) if (~ne).any() else 1.0
+    tol = bound(kind, dtype, scale, **params)
+    err = np.abs(a - e)[~ne]
+    worst = float(err.max()) if err.size else 0.0
+    assert worst <= tol, (
+        f"{kind}: max error {worst:.3e} > bound {tol:.3e} "
+        f"(dtype {np.dtype(dtype)}, scale {scale:.3e}, {params})"
+    )
