@@ -15,7 +15,7 @@ import os
 import threading
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
 from typing import Any
 
@@ -219,6 +219,8 @@ class Runtime:
             )
         self.queue = queue
         self.is_cpu = bool(device.type & cl.device_type.CPU)
+        #: wrap host arrays in USE_HOST_PTR buffers instead of copying (CPU devices)
+        self.zero_copy = self.is_cpu
         self.fp64 = _has_fp64(device)
         self.max_alloc = int(device.max_mem_alloc_size)
         self.max_work_group = int(device.max_work_group_size)
@@ -277,8 +279,7 @@ class Runtime:
             try:
                 prog = cl.Program(self.context, text).build(options=options)
             except cl.RuntimeError as exc:
-                log = getattr(exc, "what", lambda: str(exc))()
-                raise KernelBuildError(f"{source}.cl", options, str(log), exc) from exc
+                raise KernelBuildError(f"{source}.cl", options, str(exc), exc) from exc
             self._programs[cache_key] = prog
             return prog
 
@@ -299,7 +300,7 @@ def kernel_dir() -> Path:
     )
 
 
-@lru_cache(maxsize=None)
+@cache
 def kernel_source(source: str) -> str:
     """Text of ``kernels/<source>.cl`` with ``common.h`` prepended."""
     d = kernel_dir()
@@ -433,7 +434,7 @@ def launch(
     bytes_pp = sum(a[:1].nbytes for a in ins) + sum(o[:1].nbytes for o in outs)
     if chunk is None:
         chunk = default_chunk(rt, bytes_pp)
-    chunk = check_int(chunk, "chunk", 1)
+    chunk = min(check_int(chunk, "chunk", 1), 2**31 - 1)
     ctx, queue = rt.context, rt.queue
     mf = cl.mem_flags
     const_bufs = []
@@ -446,7 +447,8 @@ def launch(
     events = []
     dev_in: list[Any] = []
     dev_out: list[Any] = []
-    if not rt.is_cpu:
+    zero_copy = rt.zero_copy
+    if not zero_copy:
         size = min(chunk, n)
         dev_in = [cl.Buffer(ctx, mf.READ_ONLY, max(1, a[:size].nbytes)) for a in ins]
         dev_out = [cl.Buffer(ctx, mf.WRITE_ONLY, max(1, o[:size].nbytes)) for o in outs]
@@ -454,7 +456,7 @@ def launch(
     for start in range(0, n, chunk):
         stop = min(n, start + chunk)
         m = stop - start
-        if rt.is_cpu:
+        if zero_copy:
             # zero-copy: buffers over the host arrays' own memory
             bin_ = [
                 cl.Buffer(ctx, mf.READ_ONLY | mf.USE_HOST_PTR, hostbuf=a[start:stop]) for a in ins
@@ -476,7 +478,7 @@ def launch(
         kernel.set_args(np.int32(m), *bin_, *bout, *const_bufs, *scalars)
         ev = cl.enqueue_nd_range_kernel(queue, kernel, (gsize,), lsize)
         events.append(ev)
-        if rt.is_cpu:
+        if zero_copy:
             for o, b in zip(outs, bout):
                 # map/unmap makes the kernel's writes visible on the host (a no-op copy on PoCL)
                 mapped, _ = cl.enqueue_map_buffer(
