@@ -1,0 +1,638 @@
+"""Least-squares fitting of 1-D polynomials/splines and N-D tensor-product polynomials.
+
+Host-side numpy. Every fit builds a dense design matrix whose basis is scaled to its box
+(Bernstein polynomials on ``[lo, hi]`` mapped to ``[0, 1]``, power polynomials on ``[lo, hi]``
+mapped to ``[-1, 1]``, B-splines on their knots), scales the columns to unit 2-norm and solves by
+a QR factorisation followed by an SVD of the triangular factor. The numerical rank (singular
+values above ``max(n, m) * eps * s_max``, numpy's ``matrix_rank`` rule) and the 2-norm condition
+number of the column-scaled design are computed for every fit; a design with fewer samples than
+coefficients or with rank below the number of coefficients raises :class:`~clinterp.errors.FitError`
+instead of returning a model that is not determined by the data.
+
+The scattered N-D design is the cookbook's: row ``s`` holds
+``F_{i_1...i_N}(u_s) = A^1_{i_1}(u_{s,1}) ... A^N_{i_N}(u_{s,N})`` with the multi-index in C order
+(the first axis varies slowest), so the solution reshapes to coefficients of shape
+``(m_1, ..., m_N) + value_shape``. On a full grid the design is a Kronecker product and
+:func:`fit_tensor_grid` applies each axis's pseudo-inverse along that axis instead (ERRATA 6).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ._validate import as_real_array, check_int, check_knots
+from .errors import FitError
+from .reference.bernstein import bernstein_basis
+from .reference.bspline import bspline_basis
+
+__all__ = ["PowerPolynomial", "fit_polynomial_1d", "fit_tensor", "fit_tensor_grid"]
+
+_EPS = float(np.finfo(np.float64).eps)
+
+
+# --------------------------------------------------------------------------------------------
+# the solver
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class SolveInfo:
+    """Diagnostics of one least-squares solve (internal; surfaced by the distortion model)."""
+
+    n_samples: int
+    n_coefficients: int
+    rank: int
+    condition: float
+
+
+def _solve(a: np.ndarray, y: np.ndarray, what: str = "fit") -> tuple[np.ndarray, SolveInfo]:
+    """Least-squares solution of ``a @ c ≈ y`` (``y`` of shape (n, p)) with rank checks.
+
+    Columns are scaled to unit norm, then ``a = Q R`` and ``R = U S V^T``; the solution is
+    ``V S^-1 U^T Q^T y`` unscaled. Raises FitError when underdetermined or rank deficient.
+    """
+    n, m = a.shape
+    if n < m:
+        raise FitError(
+            f"{what} is underdetermined: {n} samples for {m} coefficients (need at least {m}, "
+            "and well-spread samples)",
+            n_samples=n,
+            n_coefficients=m,
+        )
+    norms = np.sqrt(np.einsum("ij,ij->j", a, a))
+    safe = np.where(norms > 0, norms, 1.0)
+    a_s = a / safe
+    q, r = np.linalg.qr(a_s)
+    u, s, vt = np.linalg.svd(r)
+    tol = s[0] * max(n, m) * _EPS if s.size else 0.0
+    rank = int(np.count_nonzero(s > tol))
+    cond = float(s[0] / s[-1]) if s.size and s[-1] > 0 else float("inf")
+    if rank < m:
+        empty = np.flatnonzero(norms == 0)
+        hint = (
+            f"; basis function(s) {empty[:5].tolist()} vanish at every sample"
+            if empty.size
+            else "; the samples do not determine every coefficient (for example all points on "
+            "a plane or a curve, or too few distinct values along an axis)"
+        )
+        raise FitError(
+            f"{what} is rank deficient: design matrix of {n} samples x {m} coefficients has "
+            f"numerical rank {rank} < {m} (condition number {cond:.3e}){hint}",
+            n_samples=n,
+            n_coefficients=m,
+            rank=rank,
+            condition=cond,
+        )
+    c = vt.T @ ((u.T @ (q.T @ y)) / s[:, None])
+    c /= safe[:, None]
+    return c, SolveInfo(n, m, rank, cond)
+
+
+def _pinv_info(b: np.ndarray, what: str) -> tuple[np.ndarray, SolveInfo, np.ndarray]:
+    """Pseudo-inverse of one axis's basis matrix (via :func:`_solve` on the identity)."""
+    n = b.shape[0]
+    pinv, info = _solve(b, np.eye(n), what)
+    return pinv, info, np.sqrt(np.einsum("ij,ij->j", b, b))
+
+
+def _kron_rows(mats: Sequence[np.ndarray]) -> np.ndarray:
+    """Row-wise Kronecker product: ``out[s, (i1, ..., iN)] = prod_a mats[a][s, i_a]`` (C order)."""
+    out = mats[0]
+    n = out.shape[0]
+    for b in mats[1:]:
+        out = (out[:, :, None] * b[:, None, :]).reshape(n, -1)
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# argument handling
+# --------------------------------------------------------------------------------------------
+
+
+def _per_axis_int(value: Any, ndim: int, name: str, lo: int = 0) -> tuple[int, ...]:
+    if isinstance(value, (list, tuple, np.ndarray)):
+        vals = list(value)
+        if len(vals) != ndim:
+            raise ValueError(
+                f"{name} must be an int or a sequence of {ndim} ints (one per axis), "
+                f"got {len(vals)} values"
+            )
+        return tuple(check_int(v, f"{name}[{i}]", lo) for i, v in enumerate(vals))
+    return (check_int(value, name, lo),) * ndim
+
+
+def _box(
+    lo: ArrayLike | None, hi: ArrayLike | None, data_lo: np.ndarray, data_hi: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per-axis box; defaults to the data's bounds. Validated: finite, ``lo < hi``."""
+    ndim = data_lo.size
+    out = []
+    for name, v, default in (("lo", lo, data_lo), ("hi", hi, data_hi)):
+        if v is None:
+            out.append(np.array(default, dtype=np.float64))
+            continue
+        arr = as_real_array(v, name, dtype=np.float64, ndim=(0, 1))
+        if arr.ndim == 0:
+            arr = np.full(ndim, float(arr))
+        if arr.shape != (ndim,):
+            raise ValueError(
+                f"{name} must be a scalar or have shape ({ndim},) (one bound per axis), "
+                f"got shape {arr.shape}"
+            )
+        out.append(arr)
+    blo, bhi = out
+    bad = ~(blo < bhi)
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise ValueError(
+            f"degenerate box on axis {i}: need lo < hi, got lo={blo[i]!r}, hi={bhi[i]!r}"
+            + (" (all samples have the same coordinate there)" if lo is None and hi is None
+               else "")
+        )
+    return blo, bhi
+
+
+def uniform_clamped_knots(lo: float, hi: float, k: int, n_interior: int) -> np.ndarray:
+    """Clamped knot vector on ``[lo, hi]``: ``k+1`` copies of each end, ``n_interior`` uniform
+    interior knots; ``n_interior + k + 1`` basis functions.
+    """
+    inner = np.linspace(lo, hi, n_interior + 2)[1:-1]
+    return np.concatenate([np.full(k + 1, lo), inner, np.full(k + 1, hi)])
+
+
+def _knots(
+    t: Any, ks: tuple[int, ...], blo: np.ndarray, bhi: np.ndarray
+) -> tuple[np.ndarray, ...]:
+    """Knot vectors per axis from ``t``: an int (interior-knot count for every axis) or a
+    sequence with one entry per axis, each a knot vector or an interior-knot count. With one
+    axis, a bare knot vector is accepted too.
+    """
+    ndim = len(ks)
+    if t is None:
+        raise ValueError(
+            "basis='bspline' needs t: a knot vector per axis, or a number of interior knots "
+            "(int, or one per axis) for uniform clamped knots on [lo, hi]"
+        )
+    if _is_count(t):
+        items: list[Any] = [t] * ndim
+    elif ndim == 1 and np.ndim(t) == 1 and not any(_is_count(v) for v in t):
+        items = [t]
+    else:
+        items = list(t)
+        if len(items) != ndim:
+            raise ValueError(
+                f"t must give one knot vector (or interior-knot count) per axis: expected "
+                f"{ndim}, got {len(items)}"
+            )
+    out = []
+    for a, (item, k) in enumerate(zip(items, ks)):
+        name = "t" if ndim == 1 else f"t[{a}]"
+        if _is_count(item):
+            n_int = check_int(item, f"{name} (number of interior knots)", 0)
+            out.append(uniform_clamped_knots(float(blo[a]), float(bhi[a]), k, n_int))
+        else:
+            out.append(check_knots(item, k, name=name))
+    return tuple(out)
+
+
+def _is_count(v: Any) -> bool:
+    return isinstance(v, (int, np.integer)) and not isinstance(v, bool)
+
+
+def _values(y: ArrayLike, n: int, name: str = "y") -> tuple[np.ndarray, tuple[int, ...]]:
+    yy = as_real_array(y, name, dtype=np.float64, min_ndim=1)
+    if yy.shape[0] != n:
+        raise ValueError(
+            f"x and {name} have mismatched lengths: {n} samples in x, {yy.shape[0]} in {name} "
+            f"(shape {yy.shape})"
+        )
+    return yy.reshape(n, -1), yy.shape[1:]
+
+
+# --------------------------------------------------------------------------------------------
+# evaluator construction (the classes of other modules, imported lazily)
+# --------------------------------------------------------------------------------------------
+
+
+def _make_bernstein(c: np.ndarray, blo: np.ndarray, bhi: np.ndarray, ndim: int) -> Any:
+    from .tensor import TensorBernstein
+
+    return TensorBernstein(c, lo=blo, hi=bhi, ndim=ndim)
+
+
+def _make_tensor_bspline(t: tuple[np.ndarray, ...], c: np.ndarray, ks: tuple[int, ...]) -> Any:
+    from .tensor import TensorBSpline
+
+    return TensorBSpline(t, c, ks)
+
+
+def _make_bspline(t: np.ndarray, c: np.ndarray, k: int) -> Any:
+    from .bspline import BSpline
+
+    return BSpline(t, c, k)
+
+
+# --------------------------------------------------------------------------------------------
+# 1-D
+# --------------------------------------------------------------------------------------------
+
+
+class PowerPolynomial:
+    """A (vector-valued) polynomial in the power basis of the variable scaled to its domain.
+
+    ``p(x) = sum_j coef[j] * s**j`` with ``s = (2 x - lo - hi) / (hi - lo)``, so ``s`` runs over
+    ``[-1, 1]`` on the domain: numpy's ``Polynomial(coef, domain=[lo, hi], window=[-1, 1])``,
+    but with array-valued coefficients.
+
+    Parameters
+    ----------
+    coef : array_like, shape (degree + 1,) + value_shape
+        Coefficients in the scaled variable, lowest degree first.
+    domain : (float, float)
+        ``(lo, hi)`` with ``lo < hi``.
+    """
+
+    def __init__(self, coef: ArrayLike, domain: tuple[float, float]) -> None:
+        self.coef = as_real_array(coef, "coef", dtype=np.float64, min_ndim=1, allow_empty=False)
+        d = as_real_array(domain, "domain", dtype=np.float64, ndim=1)
+        if d.shape != (2,) or not d[0] < d[1]:
+            raise ValueError(f"domain must be (lo, hi) with lo < hi, got {d.tolist()}")
+        self.domain = (float(d[0]), float(d[1]))
+
+    @property
+    def degree(self) -> int:
+        """Polynomial degree."""
+        return self.coef.shape[0] - 1
+
+    @property
+    def value_shape(self) -> tuple[int, ...]:
+        """Shape of one value."""
+        return self.coef.shape[1:]
+
+    def __call__(self, x: ArrayLike) -> np.ndarray:
+        """Evaluate at ``x`` (any shape); returns ``x.shape + value_shape``, float64 (Horner)."""
+        xx = as_real_array(x, "x", dtype=np.float64)
+        lo, hi = self.domain
+        s = ((2.0 * xx - lo - hi) / (hi - lo))[(...,) + (None,) * len(self.value_shape)]
+        out = np.broadcast_to(self.coef[-1], xx.shape + self.value_shape).copy()
+        for cj in self.coef[-2::-1]:
+            out = out * s + cj
+        return out
+
+    def to_numpy(self) -> Any:
+        """As :class:`numpy.polynomial.Polynomial` (scalar values) or an array of them."""
+        from numpy.polynomial import Polynomial
+
+        flat = self.coef.reshape(self.coef.shape[0], -1)
+        polys = [Polynomial(flat[:, j], domain=list(self.domain), window=[-1, 1])
+                 for j in range(flat.shape[1])]
+        if not self.value_shape:
+            return polys[0]
+        arr = np.empty(len(polys), dtype=object)
+        arr[:] = polys
+        return arr.reshape(self.value_shape)
+
+    def __repr__(self) -> str:
+        return (f"PowerPolynomial(degree={self.degree}, domain={self.domain}, "
+                f"value_shape={self.value_shape})")
+
+
+def fit_polynomial_1d(
+    x: ArrayLike,
+    y: ArrayLike,
+    degree: int,
+    *,
+    basis: str = "power",
+    t: ArrayLike | int | None = None,
+    lo: float | None = None,
+    hi: float | None = None,
+    weights: ArrayLike | None = None,
+) -> Any:
+    """Least-squares fit of a 1-D polynomial or spline to samples ``(x, y)``.
+
+    Minimises ``sum_s (w_s * (f(x_s) - y_s))**2`` (the weights multiply the residuals, as in
+    :func:`numpy.polynomial.polynomial.polyfit` and :func:`scipy.interpolate.make_lsq_spline`).
+
+    Parameters
+    ----------
+    x : array_like, shape (n,)
+        Sample abscissas (finite).
+    y : array_like, shape (n,) + value_shape
+        Sample values; vector (or array) valued is allowed.
+    degree : int
+        Polynomial degree (``power``, ``bernstein``) or spline degree ``k`` (``bspline``).
+    basis : {"power", "bernstein", "bspline"}
+        Basis of the model.
+    t : array_like or int, optional
+        ``bspline`` only, required: the knot vector (standard convention, ``n + k + 1`` knots for
+        ``n`` coefficients), or an int ``m``: uniform clamped knots on ``[lo, hi]`` with ``m``
+        interior knots (``k + 1`` copies of each end; ``m + k + 1`` coefficients).
+    lo, hi : float, optional
+        The box: the interval mapped to ``[-1, 1]`` (power) or ``[0, 1]`` (Bernstein), or that
+        carries the uniform knots (bspline). Default: ``min(x)``, ``max(x)``.
+    weights : array_like, shape (n,), optional
+        Non-negative residual weights.
+
+    Returns
+    -------
+    PowerPolynomial or TensorBernstein or BSpline
+        ``power``: a :class:`PowerPolynomial` on ``(lo, hi)``; ``bernstein``: a
+        :class:`~clinterp.TensorBernstein` with one axis on ``[lo, hi]``; ``bspline``: a
+        :class:`~clinterp.BSpline` with knots ``t``. Coefficients are float64.
+
+    Raises
+    ------
+    FitError
+        Fewer samples than coefficients, or a rank-deficient design (for example fewer distinct
+        ``x`` than coefficients, or a knot interval no sample reaches).
+    ValueError, TypeError
+        Bad arguments (shapes, NaN, degenerate box, unknown basis).
+    """
+    if basis not in ("power", "bernstein", "bspline"):
+        raise ValueError(f"basis must be 'power', 'bernstein' or 'bspline', got {basis!r}")
+    xx = as_real_array(x, "x", dtype=np.float64, ndim=1, allow_empty=False)
+    n = xx.size
+    yy, vshape = _values(y, n)
+    deg = check_int(degree, "degree", 0)
+    if t is not None and basis != "bspline":
+        raise ValueError(f"t (knots) is only used with basis='bspline', got basis={basis!r}")
+    w = None
+    if weights is not None:
+        w = as_real_array(weights, "weights", dtype=np.float64, ndim=1)
+        if w.shape != (n,):
+            raise ValueError(f"weights must have shape ({n},) like x, got shape {w.shape}")
+        if (w < 0).any():
+            i = int(np.argmax(w < 0))
+            raise ValueError(f"weights must be non-negative, got weights[{i}]={w[i]}")
+    blo, bhi = _box(lo, hi, np.array([xx.min()]), np.array([xx.max()]))
+    if basis == "power":
+        s = (2.0 * xx - blo[0] - bhi[0]) / (bhi[0] - blo[0])
+        a = np.polynomial.polynomial.polyvander(s, deg)
+    elif basis == "bernstein":
+        a = bernstein_basis(deg, (xx - blo[0]) / (bhi[0] - blo[0]))
+    else:
+        (knots,) = _knots(t, (deg,), blo, bhi)
+        a = bspline_basis(knots, deg, xx)
+    if w is not None:
+        a = a * w[:, None]
+        yy = yy * w[:, None]
+    c, _ = _solve(a, yy, f"{basis} fit of degree {deg}")
+    c = c.reshape((a.shape[1], *vshape))
+    if basis == "power":
+        return PowerPolynomial(c, (float(blo[0]), float(bhi[0])))
+    if basis == "bernstein":
+        return _make_bernstein(c, blo, bhi, 1)
+    return _make_bspline(knots, c, deg)
+
+
+# --------------------------------------------------------------------------------------------
+# N-D scattered
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class TensorFit:
+    """Result of a tensor fit before it is wrapped in an evaluator (internal)."""
+
+    basis: str
+    coefficients: np.ndarray  # (m_1, ..., m_N) + value_shape
+    lo: np.ndarray
+    hi: np.ndarray
+    degrees: tuple[int, ...]
+    knots: tuple[np.ndarray, ...] | None
+    info: SolveInfo
+    fitted: np.ndarray | None = None  # design @ coefficients, (n,) + value_shape
+
+    def evaluator(self) -> Any:
+        """The TensorBernstein / TensorBSpline of this fit."""
+        if self.basis == "bernstein":
+            return _make_bernstein(self.coefficients, self.lo, self.hi, len(self.degrees))
+        assert self.knots is not None
+        return _make_tensor_bspline(self.knots, self.coefficients, self.degrees)
+
+
+def _basis_args(
+    ndim: int, degrees: Any, basis: str, t: Any, k: Any
+) -> tuple[tuple[int, ...], bool]:
+    if basis not in ("bernstein", "bspline"):
+        raise ValueError(f"basis must be 'bernstein' or 'bspline', got {basis!r}")
+    if basis == "bernstein":
+        if t is not None or k is not None:
+            raise ValueError("t and k are only used with basis='bspline'")
+        if degrees is None:
+            raise ValueError("degrees is required for basis='bernstein'")
+        return _per_axis_int(degrees, ndim, "degrees"), False
+    if k is None and degrees is None:
+        raise ValueError("basis='bspline' needs the spline degree: degrees (or k)")
+    ks = _per_axis_int(k if k is not None else degrees, ndim, "k" if k is not None else "degrees")
+    if k is not None and degrees is not None:
+        ds = _per_axis_int(degrees, ndim, "degrees")
+        if ds != ks:
+            raise ValueError(f"degrees {ds} and k {ks} disagree; give one of them")
+    return ks, True
+
+
+def _axis_basis(
+    basis: str, a: int, deg: int, u: np.ndarray, blo: np.ndarray, bhi: np.ndarray,
+    knots: tuple[np.ndarray, ...] | None,
+) -> np.ndarray:
+    if basis == "bernstein":
+        return bernstein_basis(deg, (u - blo[a]) / (bhi[a] - blo[a]))
+    assert knots is not None
+    return bspline_basis(knots[a], deg, u)
+
+
+def tensor_fit(
+    x: ArrayLike,
+    y: ArrayLike,
+    degrees: Any,
+    *,
+    basis: str = "bernstein",
+    lo: ArrayLike | None = None,
+    hi: ArrayLike | None = None,
+    t: Any = None,
+    k: Any = None,
+    what: str = "tensor fit",
+) -> TensorFit:
+    """:func:`fit_tensor` without building the evaluator (returns coefficients and diagnostics)."""
+    xx = as_real_array(x, "x", dtype=np.float64, ndim=2, allow_empty=False)
+    n, ndim = xx.shape
+    if ndim < 1:
+        raise ValueError(f"x must have shape (n, ndim) with ndim >= 1, got {xx.shape}")
+    yy, vshape = _values(y, n)
+    ks, is_spline = _basis_args(ndim, degrees, basis, t, k)
+    blo, bhi = _box(lo, hi, xx.min(axis=0), xx.max(axis=0))
+    knots = _knots(t, ks, blo, bhi) if is_spline else None
+    mats = [_axis_basis(basis, a, ks[a], xx[:, a], blo, bhi, knots) for a in range(ndim)]
+    design = _kron_rows(mats)
+    c, info = _solve(design, yy, what)
+    fitted = (design @ c).reshape((n, *vshape))
+    shape = tuple(m.shape[1] for m in mats)
+    return TensorFit(basis, c.reshape(shape + vshape), blo, bhi, ks, knots, info, fitted)
+
+
+def fit_tensor(
+    x: ArrayLike,
+    y: ArrayLike,
+    degrees: int | Sequence[int] | None,
+    *,
+    basis: str = "bernstein",
+    lo: ArrayLike | None = None,
+    hi: ArrayLike | None = None,
+    t: Any = None,
+    k: int | Sequence[int] | None = None,
+) -> Any:
+    """Least-squares fit of an N-D tensor-product polynomial to scattered samples.
+
+    Solves the cookbook's design ``[F_{i_1...i_N}(u_s)] c ≈ y_s`` with
+    ``F = A^1_{i_1}(u_1) ... A^N_{i_N}(u_N)`` for every output component at once.
+
+    Parameters
+    ----------
+    x : array_like, shape (n, ndim)
+        Sample points.
+    y : array_like, shape (n,) + value_shape
+        Sample values.
+    degrees : int or sequence of int
+        Degree per axis (one int for all axes). For ``bspline`` this is the spline degree;
+        ``k`` is an alias (give either, or both equal).
+    basis : {"bernstein", "bspline"}
+        Bernstein polynomials on the box, or B-splines on knots ``t``.
+    lo, hi : array_like, shape (ndim,) or scalar, optional
+        The box (default: the samples' bounding box). Bernstein: mapped to the unit cube;
+        bspline: carries the uniform knots when ``t`` gives counts.
+    t : sequence of array_like, or int, or sequence of int
+        ``bspline`` only, required: a knot vector per axis (standard convention), or numbers of
+        interior knots (one int for all axes or one per axis) for uniform clamped knots on the
+        box.
+    k : int or sequence of int, optional
+        ``bspline`` only: the spline degree per axis (alias of ``degrees``).
+
+    Returns
+    -------
+    TensorBernstein or TensorBSpline
+        The model, coefficients of shape ``(m_1, ..., m_ndim) + value_shape`` in float64.
+
+    Raises
+    ------
+    FitError
+        Fewer samples than ``prod(m_a)`` coefficients, or a rank-deficient design (for example
+        points on a plane or too few distinct coordinates along an axis).
+    ValueError, TypeError
+        Bad arguments.
+    """
+    return tensor_fit(x, y, degrees, basis=basis, lo=lo, hi=hi, t=t, k=k).evaluator()
+
+
+# --------------------------------------------------------------------------------------------
+# N-D regular grid (ERRATA 6)
+# --------------------------------------------------------------------------------------------
+
+
+def tensor_fit_grid(
+    axes: Sequence[ArrayLike],
+    values: ArrayLike,
+    degrees: Any,
+    *,
+    basis: str = "bernstein",
+    lo: ArrayLike | None = None,
+    hi: ArrayLike | None = None,
+    t: Any = None,
+    k: Any = None,
+) -> TensorFit:
+    """:func:`fit_tensor_grid` without building the evaluator."""
+    if isinstance(axes, np.ndarray) and axes.ndim == 1:
+        axes = [axes]
+    if not isinstance(axes, (list, tuple)) and not (
+        isinstance(axes, np.ndarray) and axes.ndim == 2
+    ):
+        raise TypeError(f"axes must be a sequence of 1-D arrays, got {type(axes).__name__}")
+    ax = [as_real_array(a, f"axes[{i}]", dtype=np.float64, ndim=1, allow_empty=False)
+          for i, a in enumerate(axes)]
+    ndim = len(ax)
+    if ndim == 0:
+        raise ValueError("axes must hold at least one axis")
+    vals = as_real_array(values, "values", dtype=np.float64)
+    grid_shape = tuple(a.size for a in ax)
+    if vals.shape[:ndim] != grid_shape:
+        raise ValueError(
+            f"values must have shape {grid_shape} + value_shape (one entry per grid point of "
+            f"axes of lengths {list(grid_shape)}), got shape {vals.shape}"
+        )
+    ks, is_spline = _basis_args(ndim, degrees, basis, t, k)
+    blo, bhi = _box(lo, hi, np.array([a.min() for a in ax]), np.array([a.max() for a in ax]))
+    knots = _knots(t, ks, blo, bhi) if is_spline else None
+    n_total = int(np.prod(grid_shape))
+    mats = [_axis_basis(basis, a, ks[a], ax[a], blo, bhi, knots) for a in range(ndim)]
+    m_total = int(np.prod([m.shape[1] for m in mats]))
+    rank, cond = 1, 1.0
+    c = vals
+    for a, b in enumerate(mats):
+        try:
+            pinv, info, _ = _pinv_info(b, f"grid fit along axis {a}")
+        except FitError as exc:
+            r = exc.rank
+            raise FitError(
+                f"{exc} (grid of shape {grid_shape}: {n_total} samples for {m_total} "
+                "coefficients)",
+                n_samples=n_total,
+                n_coefficients=m_total,
+                rank=None if r is None else int(r * m_total // b.shape[1]),
+                condition=exc.condition,
+            ) from None
+        rank *= info.rank
+        cond *= info.condition
+        # mode-a product: contract axis a of c with the pseudo-inverse (m_a, n_a)
+        c = np.moveaxis(np.tensordot(pinv, c, axes=([1], [a])), 0, a)
+    info = SolveInfo(n_total, m_total, rank, cond)
+    return TensorFit(basis, np.ascontiguousarray(c), blo, bhi, ks, knots, info)
+
+
+def fit_tensor_grid(
+    axes: Sequence[ArrayLike],
+    values: ArrayLike,
+    degrees: int | Sequence[int] | None,
+    *,
+    basis: str = "bernstein",
+    lo: ArrayLike | None = None,
+    hi: ArrayLike | None = None,
+    t: Any = None,
+    k: int | Sequence[int] | None = None,
+) -> Any:
+    """Least-squares tensor-product fit to samples on a full rectilinear grid.
+
+    With per-axis basis matrices ``B_a[s, i] = A^a_i(u_{a,s})`` the full design is
+    ``B_1 ⊗ ... ⊗ B_N``, whose pseudo-inverse is ``B_1⁺ ⊗ ... ⊗ B_N⁺``; so the coefficients are
+    ``values ×_1 B_1⁺ ×_2 ... ×_N B_N⁺`` (a mode-n product per axis, ERRATA 6). The result equals
+    :func:`fit_tensor` on the same points, at a cost of N small solves instead of one large one.
+
+    Parameters
+    ----------
+    axes : sequence of array_like
+        The grid coordinates of each axis, ``axes[a]`` of shape ``(n_a,)``.
+    values : array_like, shape (n_1, ..., n_N) + value_shape
+        Samples at the grid points (``values[i_1, ..., i_N]`` at
+        ``(axes[0][i_1], ..., axes[N-1][i_N])``).
+    degrees, basis, lo, hi, t, k
+        As in :func:`fit_tensor`; the default box is the grid's bounding box.
+
+    Returns
+    -------
+    TensorBernstein or TensorBSpline
+        The model.
+
+    Raises
+    ------
+    FitError
+        When an axis has fewer grid points than coefficients or its basis matrix is rank
+        deficient (the full design's rank is the product of the axes' ranks).
+    ValueError, TypeError
+        Bad arguments.
+    """
+    return tensor_fit_grid(axes, values, degrees, basis=basis, lo=lo, hi=hi, t=t,
+                           k=k).evaluator()
