@@ -1,0 +1,217 @@
+"""Bezier curves evaluated by de Casteljau's algorithm on OpenCL (kernel: ``kernels/bezier.cl``).
+
+:class:`Bezier` is the public evaluator; :func:`bezier_evaluate_cl` is the kernel twin of
+:func:`clinterp.reference.bernstein.bezier_evaluate` (same signature plus ``device``, ``chunk``
+and ``stats``).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from . import engine
+from ._validate import as_real_array, check_backend, check_int, result_dtype
+from .reference.bernstein import _coefficients, bezier_derivative_coefficients, bezier_evaluate
+
+__all__ = ["MAX_KERNEL_DEGREE", "Bezier", "bezier_evaluate_cl"]
+
+#: highest degree the OpenCL kernel accepts (the numpy backend has no limit)
+MAX_KERNEL_DEGREE = 64
+
+
+def _lanes(dtype: np.dtype, degree: int) -> int:
+    """Points per work-item: the vector width (one 512-bit register, fewer at high degree)."""
+    wide = 16 if dtype == np.float32 else 8
+    if degree > 16:
+        wide //= 2
+    return wide
+
+
+def bezier_evaluate_cl(
+    c: ArrayLike,
+    x: ArrayLike,
+    nu: int = 0,
+    *,
+    device: Any = None,
+    chunk: int | None = None,
+    stats: dict | None = None,
+) -> np.ndarray:
+    """Kernel twin of :func:`clinterp.reference.bernstein.bezier_evaluate`.
+
+    Parameters
+    ----------
+    c : array_like, shape (N + 1, ...)
+        Control points; trailing axes form the value shape. ``N <= MAX_KERNEL_DEGREE`` (after
+        differentiation).
+    x : array_like
+        Parameter values, any shape (outside [0, 1] the polynomial is extrapolated).
+    nu : int
+        Derivative order >= 0; the hodograph control points are formed on the host in float64.
+    device : optional
+        Anything :func:`clinterp.engine.get_runtime` accepts.
+    chunk : int, optional
+        Points per kernel launch (results do not depend on it).
+    stats : dict, optional
+        Filled by :func:`clinterp.engine.launch` (``kernel_s``, ``chunks``, ``chunk``).
+
+    Returns
+    -------
+    ndarray
+        Shape ``x.shape + c.shape[1:]``, dtype ``result_dtype(x, c)``.
+    """
+    c = _coefficients(c)
+    nu = check_int(nu, "nu", 0)
+    x = as_real_array(x, "x")
+    if chunk is not None:
+        chunk = check_int(chunk, "chunk", 1)
+    if stats is not None and not isinstance(stats, dict):
+        raise TypeError(f"stats must be a dict or None, got {type(stats).__name__}")
+    dt = result_dtype(x, c)
+    d = bezier_derivative_coefficients(c.astype(np.float64), nu)
+    degree = d.shape[0] - 1
+    if degree > MAX_KERNEL_DEGREE:
+        raise ValueError(
+            f"the OpenCL kernel supports degree <= {MAX_KERNEL_DEGREE}, got degree {degree} "
+            f"(c has shape {c.shape}); use backend='numpy'"
+        )
+    vshape = c.shape[1:]
+    dim = math.prod(vshape)
+    if dim == 0:
+        return np.zeros((*x.shape, *vshape), dtype=dt)
+    rt = engine.get_runtime(device)
+    rt.check_dtype(dt)
+    vw = _lanes(dt, degree)
+    prog = rt.program("bezier", dt, {"N": degree, "DIM": dim, "VW": vw})
+    (out,) = engine.launch(
+        rt,
+        prog,
+        "bezier_eval",
+        n=x.size,
+        inputs=[x.astype(dt, copy=False).reshape(-1)],
+        outputs=[((dim,), dt)],
+        consts=[np.ascontiguousarray(d.astype(dt).reshape(-1))],
+        chunk=chunk,
+        points_per_item=vw,
+        stats=stats,
+    )
+    return out.reshape(*x.shape, *vshape)
+
+
+class Bezier:
+    """A Bezier polynomial (curve) ``P(x) = sum_k c_k B_{N,k}(x)`` on the domain [0, 1].
+
+    Parameters
+    ----------
+    c : array_like, shape (degree + 1,) or (degree + 1, *value_shape)
+        Control points; e.g. ``(degree + 1, 3)`` for a space curve. Any trailing value shape is
+        accepted. Must be finite.
+    backend : {"opencl", "numpy"}
+        Default implementation: the OpenCL kernel or the numpy reference.
+    device : optional
+        Default OpenCL device (see :func:`clinterp.engine.get_runtime`).
+
+    Notes
+    -----
+    Parameters outside [0, 1] evaluate the same polynomial (extrapolation); there, de Casteljau
+    steps are no longer convex combinations and rounding errors grow like ``(|x| + |1-x|)^N``.
+    The result dtype follows numpy promotion of ``x`` and ``c``: float32 only when both are
+    float32, float64 otherwise.
+
+    Examples
+    --------
+    >>> import numpy as np, clinterp
+    >>> curve = clinterp.Bezier([[0.0, 0.0], [1.0, 2.0], [2.0, 0.0]])
+    >>> curve([0.0, 0.5, 1.0], backend="numpy")
+    array([[0., 0.],
+           [1., 1.],
+           [2., 0.]])
+    """
+
+    def __init__(self, c: ArrayLike, *, backend: str = "opencl", device: Any = None) -> None:
+        self._c = _coefficients(c)
+        self._c.setflags(write=False)
+        self.backend = check_backend(backend)
+        if device is not None and isinstance(device, bool):
+            raise TypeError("device must be None, an index, a name or a pyopencl object")
+        self.device = device
+
+    @property
+    def c(self) -> np.ndarray:
+        """Control points, shape ``(degree + 1, *value_shape)`` (read-only)."""
+        return self._c
+
+    @property
+    def degree(self) -> int:
+        """Polynomial degree N."""
+        return int(self._c.shape[0] - 1)
+
+    @property
+    def value_shape(self) -> tuple[int, ...]:
+        """Shape of one value, ``c.shape[1:]``."""
+        return tuple(self._c.shape[1:])
+
+    @property
+    def dim(self) -> int:
+        """Number of scalar components of a value (1 for a scalar polynomial)."""
+        return int(math.prod(self.value_shape))
+
+    def __repr__(self) -> str:
+        return (
+            f"Bezier(degree={self.degree}, value_shape={self.value_shape}, "
+            f"dtype={self._c.dtype}, backend={self.backend!r})"
+        )
+
+    def __call__(
+        self,
+        x: ArrayLike,
+        nu: int = 0,
+        *,
+        backend: str | None = None,
+        device: Any = None,
+        chunk: int | None = None,
+    ) -> np.ndarray:
+        """Evaluate the polynomial (or its ``nu``-th derivative) at ``x``.
+
+        Parameters
+        ----------
+        x : array_like
+            Parameter values, any shape; finite.
+        nu : int
+            Derivative order >= 0.
+        backend : {"opencl", "numpy"}, optional
+            Overrides the object's backend.
+        device : optional
+            Overrides the object's device (OpenCL only).
+        chunk : int, optional
+            Points per kernel launch (OpenCL only; results do not depend on it).
+
+        Returns
+        -------
+        ndarray
+            Shape ``x.shape + value_shape``.
+        """
+        backend = check_backend(self.backend if backend is None else backend)
+        nu = check_int(nu, "nu", 0)
+        x = as_real_array(x, "x")
+        if chunk is not None:
+            chunk = check_int(chunk, "chunk", 1)
+        dt = result_dtype(x, self._c)
+        x = x.astype(dt, copy=False)
+        if backend == "numpy":
+            return bezier_evaluate(self._c, x, nu)
+        dev = self.device if device is None else device
+        return bezier_evaluate_cl(self._c, x, nu, device=dev, chunk=chunk)
+
+    def derivative(self, nu: int = 1) -> Bezier:
+        """The ``nu``-th derivative as a :class:`Bezier` of degree ``max(N - nu, 0)``.
+
+        Its control points (the hodograph's) are computed in float64 and kept in the dtype of
+        ``c``.
+        """
+        nu = check_int(nu, "nu", 0)
+        d = bezier_derivative_coefficients(self._c.astype(np.float64), nu)
+        return Bezier(d.astype(self._c.dtype), backend=self.backend, device=self.device)
