@@ -1,0 +1,334 @@
+"""B-spline evaluation on OpenCL devices: :class:`BSpline` and its kernel twin.
+
+The public class behaves like :class:`scipy.interpolate.BSpline` (standard knot convention,
+``len(t) == n + k + 1``, results shaped ``x.shape + c.shape[1:]``, ``extrapolate=``); evaluation
+runs de Boor's algorithm in ``kernels/bspline.cl`` (``backend="opencl"``, the default) or the
+pure-numpy reference :func:`clinterp.reference.bspline.bspline_evaluate` (``backend="numpy"``).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from . import engine
+from ._validate import as_real_array, check_backend, check_int, check_knots, result_dtype
+from .reference.bspline import (
+    MAX_DEGREE,
+    bspline_derivative_coefficients,
+    bspline_evaluate,
+    farin_to_standard_knots,
+)
+
+__all__ = ["MAX_DEGREE", "BSpline", "bspline_evaluate_cl", "farin_to_standard_knots"]
+
+
+def _check_extrapolate(extrapolate: Any) -> bool:
+    if extrapolate == "periodic":
+        raise ValueError("extrapolate='periodic' is not supported; use True or False")
+    if not isinstance(extrapolate, (bool, np.bool_)):
+        raise TypeError(
+            f"extrapolate must be True or False, got {extrapolate!r} ({type(extrapolate).__name__})"
+        )
+    return bool(extrapolate)
+
+
+def _check_spline(t: ArrayLike, c: ArrayLike, k: Any) -> tuple[np.ndarray, np.ndarray, int]:
+    """Validate (t, c, k) of a spline; returns float64 knots, c as a real array, int k."""
+    k = check_int(k, "k", 0, MAX_DEGREE)
+    c = as_real_array(c, "c", min_ndim=1)
+    t = check_knots(t, k)
+    n = t.size - k - 1
+    if c.shape[0] != n:
+        raise ValueError(
+            f"c must have len(t) - k - 1 = {t.size} - {k} - 1 = {n} rows, got shape {c.shape}"
+        )
+    return t, c, k
+
+
+def _nonempty_range(t: np.ndarray, k: int) -> tuple[int, int] | None:
+    """(first, last) non-empty intervals of the base interval, or None if it is empty."""
+    n = t.size - k - 1
+    ne = np.flatnonzero(t[k:n] < t[k + 1 : n + 1])
+    if ne.size == 0:
+        return None
+    return k + int(ne[0]), k + int(ne[-1])
+
+
+def bspline_evaluate_cl(
+    t: ArrayLike,
+    c: ArrayLike,
+    k: int,
+    x: ArrayLike,
+    nu: int = 0,
+    extrapolate: bool = True,
+    *,
+    device: Any = None,
+    chunk: int | None = None,
+    stats: dict | None = None,
+) -> np.ndarray:
+    """Evaluate a B-spline (or its ``nu``-th derivative) with the OpenCL de Boor kernel.
+
+    Same signature and results as :func:`clinterp.reference.bspline.bspline_evaluate`. The
+    derivative's knots and coefficients are formed on the host in float64
+    (:func:`~clinterp.reference.bspline.bspline_derivative_coefficients`), then the degree
+    ``k - nu`` spline is evaluated, as scipy does. The computation dtype is
+    ``result_dtype(x, c)``: float32 when both are float32 (knots and coefficients are rounded to
+    float32), else float64.
+
+    Parameters
+    ----------
+    t : array_like, shape (n + k + 1,)
+        Knots, non-decreasing.
+    c : array_like, shape (n, ...)
+        Coefficients; trailing axes are the value shape.
+    k : int
+        Degree, ``0 <= k <= MAX_DEGREE`` (a compile-time constant of the kernel).
+    x : array_like
+        Points, any shape, finite, in any order.
+    nu : int
+        Derivative order, ``>= 0``.
+    extrapolate : bool
+        Extend the end pieces outside ``[t_k, t_n]`` (True) or return NaN there (False).
+    device : optional
+        Anything :func:`clinterp.engine.get_runtime` accepts.
+    chunk : int, optional
+        Points per kernel launch (results do not depend on it).
+    stats : dict, optional
+        Filled by :func:`clinterp.engine.launch` (``kernel_s``, ``chunks``, ``chunk``).
+
+    Returns
+    -------
+    ndarray
+        Shape ``x.shape + c.shape[1:]``, dtype ``result_dtype(x, c)``.
+    """
+    t, c, k = _check_spline(t, c, k)
+    nu = check_int(nu, "nu", 0)
+    extrapolate = _check_extrapolate(extrapolate)
+    x = as_real_array(x, "x")
+    if chunk is not None:
+        chunk = check_int(chunk, "chunk", 1)
+    dt = result_dtype(x, c)
+    rt = engine.get_runtime(device)
+    rt.check_dtype(dt)
+    n = t.size - k - 1
+    vshape = c.shape[1:]
+    dim = int(np.prod(vshape, dtype=np.int64))
+    lo, hi = t[k], t[n]
+    td, cd, kd = bspline_derivative_coefficients(t, c, k, nu)
+    flat = np.ascontiguousarray(x.reshape(-1), dtype=dt)
+    if dim == 0 or flat.size == 0:
+        if stats is not None:
+            stats.update(kernel_s=0.0, chunks=0, chunk=0)
+        return np.zeros(x.shape + vshape, dtype=dt)
+    tr = np.ascontiguousarray(td, dtype=dt)
+    rng = _nonempty_range(tr, kd)
+    if rng is None:
+        raise ValueError(
+            f"the knots' base interval [{lo}, {hi}] is empty once rounded to {dt}; "
+            "use float64 data"
+        )
+    first, last = rng
+    cr = np.ascontiguousarray(cd.reshape(cd.shape[0], dim), dtype=dt)
+    prog = rt.program("bspline", dt, {"K": kd, "DIM": dim})
+    (out,) = engine.launch(
+        rt,
+        prog,
+        "bspline_eval",
+        n=flat.size,
+        inputs=[flat],
+        outputs=[((dim,), dt)],
+        consts=[tr, cr],
+        scalars=[
+            np.int32(first),
+            np.int32(last - first),
+            np.int32(extrapolate),
+            dt.type(lo),
+            dt.type(hi),
+        ],
+        chunk=chunk,
+        stats=stats,
+    )
+    if not extrapolate and dt != np.float64:
+        # the kernel compares against lo/hi rounded to dt; apply the exact float64 rule
+        outside = (flat < lo) | (flat > hi)
+        out[outside] = np.nan
+    return out.reshape(x.shape + vshape)
+
+
+class BSpline:
+    """A B-spline curve ``S(x) = sum_j c_j N_{j,k}(x)``, evaluated on an OpenCL device.
+
+    Mirrors :class:`scipy.interpolate.BSpline` in the standard knot convention (ERRATA 2):
+    ``n`` coefficients, ``n + k + 1`` knots, base interval ``[t_k, t_n]``.
+
+    Parameters
+    ----------
+    t : array_like, shape (n + k + 1,)
+        Knots, non-decreasing, no knot repeated more than ``k + 1`` times, ``t[k] < t[n]``.
+    c : array_like, shape (n, ...)
+        Coefficients; trailing axes are the value shape (a 3-D curve has ``c.shape == (n, 3)``).
+    k : int
+        Degree, ``0 <= k <= MAX_DEGREE`` (25).
+    extrapolate : bool
+        Default rule outside the base interval: extend the end pieces (True) or NaN (False).
+    backend : {"opencl", "numpy"}
+        Default implementation: the OpenCL kernel or the numpy reference.
+    device : optional
+        Default OpenCL device (see :func:`clinterp.engine.get_runtime`); chosen lazily.
+
+    Attributes
+    ----------
+    t : ndarray
+        Knots, float64.
+    c : ndarray
+        Coefficients (float32 stays float32, anything else is float64).
+    k : int
+        Degree.
+    extrapolate : bool
+        Default out-of-range rule.
+    backend : str
+        Default backend.
+    device : object
+        Default device.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from clinterp import BSpline
+    >>> t = [0, 0, 0, 0, 1, 2, 2, 2, 2]
+    >>> s = BSpline(t, np.arange(5.0), 3)
+    >>> s([0.0, 1.0, 2.0], backend="numpy")
+    array([0., 2., 4.])
+    """
+
+    def __init__(
+        self,
+        t: ArrayLike,
+        c: ArrayLike,
+        k: int,
+        extrapolate: bool = True,
+        *,
+        backend: str = "opencl",
+        device: Any = None,
+    ) -> None:
+        self.t, self.c, self.k = _check_spline(t, c, k)
+        self.extrapolate = _check_extrapolate(extrapolate)
+        self.backend = check_backend(backend)
+        self.device = device
+
+    @classmethod
+    def _unchecked(
+        cls, t: np.ndarray, c: np.ndarray, k: int, extrapolate: bool, backend: str, device: Any
+    ) -> BSpline:
+        obj = cls.__new__(cls)
+        obj.t, obj.c, obj.k = t, c, k
+        obj.extrapolate, obj.backend, obj.device = extrapolate, backend, device
+        return obj
+
+    @classmethod
+    def from_farin(
+        cls,
+        u: ArrayLike,
+        c: ArrayLike,
+        D: int,
+        extrapolate: bool = True,
+        *,
+        backend: str = "opencl",
+        device: Any = None,
+    ) -> BSpline:
+        """Build a spline from Farin's convention (the cookbook's; ERRATA 2).
+
+        Parameters
+        ----------
+        u : array_like, shape (L + 2D - 1,)
+            Farin's knots (converted with :func:`farin_to_standard_knots`).
+        c : array_like, shape (L + D, ...)
+            Coefficients.
+        D : int
+            Degree, ``>= 1``.
+        extrapolate, backend, device
+            As for :class:`BSpline`.
+
+        Returns
+        -------
+        BSpline
+        """
+        t = farin_to_standard_knots(u, D)
+        return cls(t, c, D, extrapolate, backend=backend, device=device)
+
+    def __repr__(self) -> str:
+        return (
+            f"BSpline(n={self.c.shape[0]}, k={self.k}, value_shape={self.c.shape[1:]}, "
+            f"base=[{self.t[self.k]}, {self.t[self.t.size - self.k - 1]}], "
+            f"extrapolate={self.extrapolate}, backend={self.backend!r})"
+        )
+
+    def __call__(
+        self,
+        x: ArrayLike,
+        nu: int = 0,
+        extrapolate: bool | None = None,
+        *,
+        backend: str | None = None,
+        device: Any = None,
+        chunk: int | None = None,
+    ) -> np.ndarray:
+        """Evaluate the spline (or its ``nu``-th derivative) at ``x``.
+
+        Parameters
+        ----------
+        x : array_like
+            Points, any shape, finite, in any order.
+        nu : int
+            Derivative order, ``>= 0`` (above ``k`` the result is 0).
+        extrapolate : bool, optional
+            Overrides the object's rule.
+        backend : {"opencl", "numpy"}, optional
+            Overrides the object's backend.
+        device : optional
+            Overrides the object's device.
+        chunk : int, optional
+            Points per kernel launch (OpenCL only; results do not depend on it).
+
+        Returns
+        -------
+        ndarray
+            Shape ``x.shape + c.shape[1:]``; float32 if ``x`` and ``c`` are float32, else float64.
+        """
+        x = as_real_array(x, "x")
+        nu = check_int(nu, "nu", 0)
+        ext = self.extrapolate if extrapolate is None else _check_extrapolate(extrapolate)
+        be = self.backend if backend is None else check_backend(backend)
+        dev = self.device if device is None else device
+        if chunk is not None:
+            chunk = check_int(chunk, "chunk", 1)
+        if be == "numpy":
+            return bspline_evaluate(self.t, self.c, self.k, x, nu, ext)
+        return bspline_evaluate_cl(
+            self.t, self.c, self.k, x, nu, ext, device=dev, chunk=chunk
+        )
+
+    def derivative(self, nu: int = 1) -> BSpline:
+        """The ``nu``-th derivative as a new :class:`BSpline` of degree ``k - nu``.
+
+        Parameters
+        ----------
+        nu : int
+            Derivative order, ``0 <= nu <= k``.
+
+        Returns
+        -------
+        BSpline
+            Knots ``t[nu:-nu]``, coefficients of
+            :func:`~clinterp.reference.bspline.bspline_derivative_coefficients` (in the dtype of
+            ``c``), same extrapolation rule, backend and device.
+        """
+        nu = check_int(nu, "nu", 0, self.k)
+        td, cd, kd = bspline_derivative_coefficients(self.t, self.c, self.k, nu)
+        cd = cd.astype(result_dtype(self.c), copy=False)
+        # an interior knot of multiplicity k+1 gives multiplicity kd+2 here, which check_knots
+        # rejects although every evaluator handles it: build without re-validation
+        return BSpline._unchecked(td, cd, kd, self.extrapolate, self.backend, self.device)
