@@ -1,0 +1,260 @@
+"""Tensor-product Bernstein and B-spline polynomials (pure numpy reference).
+
+``P(u) = sum_{i1..iN} c[i1, ..., iN] A_{i1}(u_1) ... A_{iN}(u_N)`` with one degree per axis and any
+value shape (``c.shape[N:]``). The sum is contracted one axis at a time (first axis first), so a
+3-D degree-5 polynomial costs ``6*(216 + 36 + 6)*V`` multiply-adds per point instead of
+``216*3*V`` products of basis values.
+
+For Bernstein polynomials the points are first mapped to the unit box,
+``u = ScaleToBox(x, lo, hi) = (x - lo) / (hi - lo)``; ``outside=`` decides what happens to points
+outside ``[lo, hi]``.
+
+Everything is computed in float64 (the oracle); results are float32 when the inputs are.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from .._validate import as_real_array, check_int, check_knots, check_outside, result_dtype
+from ..errors import OutsideDomainError
+from .bernstein import bernstein_basis
+from .bspline import bspline_basis
+
+__all__ = [
+    "check_box",
+    "check_bspline_args",
+    "check_points",
+    "outside_mask",
+    "raise_if_outside",
+    "tensor_bernstein_evaluate",
+    "tensor_bspline_evaluate",
+]
+
+#: points per block in the reference contraction (bounds the temporaries to a few MiB)
+_BLOCK = 8192
+
+
+def check_box(lo: ArrayLike, hi: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+    """Validate a box: ``lo`` and ``hi`` 1-D of the same length >= 1, finite, ``lo < hi``.
+
+    Returns
+    -------
+    lo, hi : ndarray
+        float64 copies.
+    """
+    lo = as_real_array(lo, "lo", dtype=np.float64, ndim=1)
+    hi = as_real_array(hi, "hi", dtype=np.float64, ndim=1)
+    if lo.size == 0:
+        raise ValueError("lo must hold at least one value (one per dimension), got shape (0,)")
+    if lo.shape != hi.shape:
+        raise ValueError(f"lo and hi must have the same shape, got {lo.shape} and {hi.shape}")
+    bad = ~(lo < hi)
+    if bad.any():
+        a = int(np.argmax(bad))
+        raise ValueError(
+            f"the box must satisfy lo < hi on every axis: axis {a} has lo={lo[a]!r} >= hi={hi[a]!r}"
+        )
+    return lo.copy(), hi.copy()
+
+
+def check_points(x: ArrayLike, ndim: int, dtype: np.dtype | None = None) -> np.ndarray:
+    """Validate evaluation points: shape ``(..., ndim)``, real, finite."""
+    x = as_real_array(x, "x", dtype=dtype, finite=False)
+    if x.ndim == 0 or x.shape[-1] != ndim:
+        raise ValueError(
+            f"x must have shape (..., {ndim}) (last axis = number of dimensions N={ndim}), "
+            f"got shape {x.shape}"
+        )
+    if x.size and x.dtype.kind == "f":
+        # min/max propagate NaN and expose infinities: two fast reductions instead of isfinite
+        if not (np.isfinite(np.min(x)) and np.isfinite(np.max(x))):
+            bad = ~np.isfinite(x)
+            first = np.unravel_index(int(np.argmax(bad)), x.shape)
+            raise ValueError(
+                f"x must be finite: {int(np.count_nonzero(bad))} of {x.size} values are NaN or "
+                f"infinite (first at index {tuple(int(i) for i in first)}: {x[first]})"
+            )
+    return x
+
+
+def outside_mask(x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Boolean mask of the points of ``x`` (shape ``(..., N)``) outside the closed box.
+
+    The comparison is done in ``x``'s dtype (the box rounded to it), as the kernels do.
+    """
+    lo_ = lo.astype(x.dtype)
+    hi_ = hi.astype(x.dtype)
+    return ((x < lo_) | (x > hi_)).any(axis=-1)
+
+
+def raise_if_outside(x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> None:
+    """Raise :class:`OutsideDomainError` (count, first flat index) if any point is outside."""
+    flat = x.reshape(-1, x.shape[-1])
+    if flat.shape[0] == 0:
+        return
+    lo_ = lo.astype(x.dtype)
+    hi_ = hi.astype(x.dtype)
+    if (flat.min(axis=0) >= lo_).all() and (flat.max(axis=0) <= hi_).all():
+        return
+    mask = outside_mask(flat, lo, hi)
+    count = int(np.count_nonzero(mask))
+    first = int(np.argmax(mask))
+    raise OutsideDomainError(
+        f"{count} of {flat.shape[0]} points are outside the box lo={lo.tolist()}, "
+        f"hi={hi.tolist()} (first at flat index {first}: {flat[first].tolist()}); "
+        "pass outside='extrapolate', 'clamp' or 'nan' to evaluate them",
+        count=count,
+        first_index=first,
+    )
+
+
+def _contract(c: np.ndarray, bases: list[np.ndarray]) -> np.ndarray:
+    """``sum c[i1..iN, ...] b1[m, i1] ... bN[m, iN]`` for each point ``m``, axis by axis."""
+    tmp = np.tensordot(bases[0], c, axes=([1], [0]))  # (m, K2, ..., KN, *V)
+    for b in bases[1:]:
+        # contract the point's own basis values along the next axis
+        tmp = np.einsum("mi,mi...->m...", b, tmp)
+    return tmp
+
+
+def _check_coefficients(c: ArrayLike, ndim: int) -> np.ndarray:
+    c = as_real_array(c, "c")
+    if c.ndim < ndim:
+        raise ValueError(
+            f"c must have at least N={ndim} dimensions (one per axis, then the value shape), "
+            f"got shape {c.shape}"
+        )
+    if any(s == 0 for s in c.shape[:ndim]):
+        raise ValueError(f"c must have at least one coefficient per axis, got shape {c.shape}")
+    return c
+
+
+def tensor_bernstein_evaluate(
+    c: ArrayLike, lo: ArrayLike, hi: ArrayLike, x: ArrayLike, outside: str = "extrapolate"
+) -> np.ndarray:
+    """Evaluate a tensor-product Bernstein polynomial on the box ``[lo, hi]``.
+
+    Parameters
+    ----------
+    c : array_like, shape (K_1, ..., K_N, *value_shape)
+        Coefficients; the degree on axis ``a`` is ``K_a - 1``.
+    lo, hi : array_like, shape (N,)
+        The box, ``lo < hi`` on every axis.
+    x : array_like, shape (..., N)
+        Points.
+    outside : {"extrapolate", "clamp", "nan", "raise"}
+        Points outside the box: evaluate the polynomial there, clamp ``u`` to ``[0, 1]``, give NaN,
+        or raise :class:`~clinterp.errors.OutsideDomainError` before any work.
+
+    Returns
+    -------
+    ndarray
+        Shape ``x.shape[:-1] + value_shape``; float32 if ``c`` and ``x`` are, else float64.
+    """
+    lo, hi = check_box(lo, hi)
+    ndim = lo.size
+    c = _check_coefficients(c, ndim)
+    outside = check_outside(outside)
+    x = check_points(x, ndim)
+    out_dtype = result_dtype(x, c)
+    if outside == "raise":
+        raise_if_outside(x.astype(out_dtype, copy=False), lo, hi)
+    degrees = [s - 1 for s in c.shape[:ndim]]
+    vshape = c.shape[ndim:]
+    lead = x.shape[:-1]
+    flat = x.reshape(-1, ndim)
+    c64 = c.astype(np.float64)
+    out = np.empty((flat.shape[0], *vshape), dtype=np.float64)
+    for s in range(0, flat.shape[0], _BLOCK):
+        xb = flat[s : s + _BLOCK]
+        u = (xb.astype(np.float64) - lo) / (hi - lo)
+        if outside == "clamp":
+            u = np.clip(u, 0.0, 1.0)
+        bases = [bernstein_basis(degrees[a], u[:, a]) for a in range(ndim)]
+        vals = _contract(c64, bases)
+        if outside == "nan":
+            vals[outside_mask(xb.astype(out_dtype, copy=False), lo, hi)] = np.nan
+        out[s : s + _BLOCK] = vals
+    return out.reshape(*lead, *vshape).astype(out_dtype, copy=False)
+
+
+def tensor_bspline_evaluate(
+    t: tuple[ArrayLike, ...] | list[ArrayLike],
+    c: ArrayLike,
+    k: int | tuple[int, ...],
+    x: ArrayLike,
+    extrapolate: bool = True,
+) -> np.ndarray:
+    """Evaluate a tensor-product B-spline (like :class:`scipy.interpolate.NdBSpline`).
+
+    Parameters
+    ----------
+    t : sequence of N array_like
+        Knot vectors, standard convention: ``len(t[a]) == c.shape[a] + k[a] + 1``.
+    c : array_like, shape (n_1, ..., n_N, *value_shape)
+        Coefficients.
+    k : int or sequence of N int
+        Degree per axis (an int applies to every axis).
+    x : array_like, shape (..., N)
+        Points.
+    extrapolate : bool
+        Outside the base intervals ``[t_a[k_a], t_a[n_a]]``: extend the end pieces (True) or
+        give NaN (False).
+
+    Returns
+    -------
+    ndarray
+        Shape ``x.shape[:-1] + value_shape``; float32 if ``c`` and ``x`` are, else float64.
+    """
+    t, c, k = check_bspline_args(t, c, k)
+    ndim = len(t)
+    if not isinstance(extrapolate, (bool, np.bool_)):
+        raise TypeError(f"extrapolate must be a bool, got {extrapolate!r}")
+    x = check_points(x, ndim)
+    out_dtype = result_dtype(x, c)
+    vshape = c.shape[ndim:]
+    lead = x.shape[:-1]
+    flat = x.reshape(-1, ndim).astype(np.float64)
+    c64 = c.astype(np.float64)
+    out = np.empty((flat.shape[0], *vshape), dtype=np.float64)
+    for s in range(0, flat.shape[0], _BLOCK):
+        xb = flat[s : s + _BLOCK]
+        bases = [
+            bspline_basis(t[a], k[a], xb[:, a], extrapolate=bool(extrapolate))
+            for a in range(ndim)
+        ]
+        out[s : s + _BLOCK] = _contract(c64, bases)
+    return out.reshape(*lead, *vshape).astype(out_dtype, copy=False)
+
+
+def check_bspline_args(
+    t: tuple[ArrayLike, ...] | list[ArrayLike], c: ArrayLike, k: int | tuple[int, ...]
+) -> tuple[tuple[np.ndarray, ...], np.ndarray, tuple[int, ...]]:
+    """Validate ``(t, c, k)`` of a tensor-product B-spline (float64 knots, int degrees)."""
+    if isinstance(t, np.ndarray) or not isinstance(t, (tuple, list)):
+        raise TypeError(
+            f"t must be a tuple of N knot vectors (one per axis), got {type(t).__name__}"
+        )
+    ndim = len(t)
+    if ndim == 0:
+        raise ValueError("t must hold at least one knot vector, got an empty sequence")
+    if isinstance(k, (tuple, list, np.ndarray)):
+        if len(k) != ndim:
+            raise ValueError(f"k must be an int or have one degree per axis ({ndim}), got {k!r}")
+        ks = tuple(check_int(v, f"k[{a}]", 0) for a, v in enumerate(k))
+    else:
+        ks = (check_int(k, "k", 0),) * ndim
+    c = _check_coefficients(c, ndim)
+    knots = []
+    for a in range(ndim):
+        ta = np.asarray(t[a])
+        n_a = c.shape[a]
+        if ta.ndim != 1 or ta.size != n_a + ks[a] + 1:
+            raise ValueError(
+                f"t[{a}] must be 1-D with len(t[{a}]) == c.shape[{a}] + k[{a}] + 1 = "
+                f"{n_a} + {ks[a]} + 1 = {n_a + ks[a] + 1}, got shape {ta.shape}"
+            )
+        knots.append(check_knots(ta, ks[a], n_a, name=f"t[{a}]"))
+    return tuple(knots), c, ks

@@ -1,0 +1,447 @@
+"""Tensor-product Bernstein and B-spline polynomials: evaluator classes and OpenCL kernel twins.
+
+:class:`TensorBernstein` evaluates ``P(u) = sum c[i1..iN] B_{d1,i1}(u1) ... B_{dN,iN}(uN)`` on a
+box (``u = (x - lo) / (hi - lo)``); it is the kernel behind 3-D distortion correction.
+:class:`TensorBSpline` is the same with B-spline bases, like :class:`scipy.interpolate.NdBSpline`.
+
+``backend="numpy"`` uses :mod:`clinterp.reference.tensor`; ``backend="opencl"`` (the default) runs
+``kernels/tensor.cl`` through :func:`clinterp.engine.launch`. The OpenCL kernels support
+1 to 4 dimensions.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from . import engine
+from ._validate import as_real_array, check_backend, check_int, check_outside, result_dtype
+from .reference.tensor import (
+    _check_coefficients,
+    check_box,
+    check_bspline_args,
+    check_points,
+    outside_mask,
+    raise_if_outside,
+    tensor_bernstein_evaluate,
+    tensor_bspline_evaluate,
+)
+
+__all__ = [
+    "MAX_KERNEL_DEGREE",
+    "MAX_KERNEL_NDIM",
+    "MAX_KERNEL_VALUES",
+    "TensorBSpline",
+    "TensorBernstein",
+    "tensor_bernstein_evaluate_cl",
+    "tensor_bspline_evaluate_cl",
+]
+
+#: the OpenCL kernels handle 1..MAX_KERNEL_NDIM dimensions (the numpy reference: any)
+MAX_KERNEL_NDIM = 4
+#: largest degree per axis the kernels are compiled for (loops are unrolled at compile time)
+MAX_KERNEL_DEGREE = 20
+#: largest number of value components (prod of the value shape) the kernels accept
+MAX_KERNEL_VALUES = 16
+
+#: pass the coordinates to the Bernstein kernel as N separate arrays (see kernels/tensor.cl)
+_SOA = False
+
+
+def _check_kernel_shape(ndim: int, degrees: tuple[int, ...], nv: int) -> None:
+    if ndim > MAX_KERNEL_NDIM:
+        raise ValueError(
+            f"the OpenCL kernels support 1 to {MAX_KERNEL_NDIM} dimensions, got N={ndim}; "
+            "use backend='numpy' for more"
+        )
+    for a, d in enumerate(degrees):
+        if d > MAX_KERNEL_DEGREE:
+            raise ValueError(
+                f"the OpenCL kernels support degrees up to {MAX_KERNEL_DEGREE} per axis, got "
+                f"degree {d} on axis {a}; use backend='numpy'"
+            )
+    if nv > MAX_KERNEL_VALUES:
+        raise ValueError(
+            f"the OpenCL kernels support at most {MAX_KERNEL_VALUES} value components, got "
+            f"{nv} (value shape product); use backend='numpy'"
+        )
+
+
+def _check_chunk(chunk: Any) -> int | None:
+    return None if chunk is None else check_int(chunk, "chunk", 1)
+
+
+def tensor_bernstein_evaluate_cl(
+    c: ArrayLike,
+    lo: ArrayLike,
+    hi: ArrayLike,
+    x: ArrayLike,
+    outside: str = "extrapolate",
+    *,
+    device: Any = None,
+    chunk: int | None = None,
+    stats: dict | None = None,
+) -> np.ndarray:
+    """OpenCL twin of :func:`clinterp.reference.tensor.tensor_bernstein_evaluate`.
+
+    Parameters
+    ----------
+    c, lo, hi, x, outside
+        As in the reference (``N = len(lo)`` must be 1 to 4).
+    device : optional
+        Anything :func:`clinterp.engine.get_runtime` accepts.
+    chunk : int, optional
+        Points per launch chunk (results do not depend on it).
+    stats : dict, optional
+        Filled with the launcher's ``kernel_s``, ``chunks``, ``chunk`` and with ``n_outside``, the
+        number of points outside the box, counted by the kernel (only when ``stats`` is given).
+
+    Returns
+    -------
+    ndarray
+        Shape ``x.shape[:-1] + c.shape[N:]``.
+    """
+    lo, hi = check_box(lo, hi)
+    ndim = lo.size
+    c = _check_coefficients(c, ndim)
+    outside = check_outside(outside)
+    x = check_points(x, ndim)
+    chunk = _check_chunk(chunk)
+    degrees = tuple(s - 1 for s in c.shape[:ndim])
+    vshape = c.shape[ndim:]
+    nv = int(np.prod(vshape, dtype=np.int64))
+    _check_kernel_shape(ndim, degrees, nv)
+    dtype = result_dtype(x, c)
+    rt = engine.get_runtime(device)
+    rt.check_dtype(dtype)
+    xf = x.reshape(-1, ndim).astype(dtype, copy=False)
+    if outside == "raise":
+        raise_if_outside(xf, lo, hi)
+        outside = "extrapolate"
+    count = stats is not None
+    n = xf.shape[0]
+    defines = {"KIND": 0, "NDIM": ndim, "NV": nv, "OUTSIDE": engine.OUTSIDE_CODES[outside],
+               "COUNT": int(count), "SOA": int(_SOA)}
+    for a, d in enumerate(degrees):
+        defines[f"D{a}"] = d
+    prog = rt.program("tensor", dtype, defines)
+    lanes = 8 if dtype == np.float64 else 16
+    if _SOA:
+        inputs = [np.ascontiguousarray(xf[:, a]) for a in range(ndim)]
+    else:
+        inputs = [xf]
+    outputs: list[tuple[tuple[int, ...], Any]] = [((nv,), dtype)]
+    if count:
+        outputs.append(((), np.uint8))
+    box = np.concatenate([lo, hi]).astype(dtype)
+    res = engine.launch(
+        rt, prog, "tensor_bernstein", n=n, inputs=inputs, outputs=outputs,
+        consts=[np.ascontiguousarray(c, dtype=dtype).reshape(-1), box],
+        chunk=chunk, points_per_item=lanes, stats=stats,
+    )
+    if count:
+        assert stats is not None
+        stats["n_outside"] = int(np.count_nonzero(res[1]))
+    return res[0].reshape(*x.shape[:-1], *vshape)
+
+
+def tensor_bspline_evaluate_cl(
+    t: tuple[ArrayLike, ...] | list[ArrayLike],
+    c: ArrayLike,
+    k: int | tuple[int, ...],
+    x: ArrayLike,
+    extrapolate: bool = True,
+    *,
+    device: Any = None,
+    chunk: int | None = None,
+    stats: dict | None = None,
+) -> np.ndarray:
+    """OpenCL twin of :func:`clinterp.reference.tensor.tensor_bspline_evaluate`.
+
+    Parameters
+    ----------
+    t, c, k, x, extrapolate
+        As in the reference (``N = len(t)`` must be 1 to 4).
+    device : optional
+        Anything :func:`clinterp.engine.get_runtime` accepts.
+    chunk : int, optional
+        Points per launch chunk (results do not depend on it).
+    stats : dict, optional
+        Filled with the launcher's ``kernel_s``, ``chunks`` and ``chunk``.
+
+    Returns
+    -------
+    ndarray
+        Shape ``x.shape[:-1] + c.shape[N:]``.
+    """
+    t, c, ks = check_bspline_args(t, c, k)
+    ndim = len(t)
+    if not isinstance(extrapolate, (bool, np.bool_)):
+        raise TypeError(f"extrapolate must be a bool, got {extrapolate!r}")
+    x = check_points(x, ndim)
+    chunk = _check_chunk(chunk)
+    vshape = c.shape[ndim:]
+    nv = int(np.prod(vshape, dtype=np.int64))
+    _check_kernel_shape(ndim, ks, nv)
+    dtype = result_dtype(x, c)
+    rt = engine.get_runtime(device)
+    rt.check_dtype(dtype)
+    xf = x.reshape(-1, ndim).astype(dtype, copy=False)
+    defines = {"KIND": 1, "NDIM": ndim, "NV": nv, "EXTRAP": int(bool(extrapolate))}
+    off = 0
+    for a in range(ndim):
+        n_a = c.shape[a]
+        last = n_a - 1
+        while t[a][last] == t[a][last + 1]:
+            last -= 1
+        defines.update({f"BK{a}": ks[a], f"N{a}": n_a, f"L{a}": last, f"TOFF{a}": off})
+        off += t[a].size
+    prog = rt.program("tensor", dtype, defines)
+    knots = np.concatenate(t).astype(dtype)
+    (out,) = engine.launch(
+        rt, prog, "tensor_bspline", n=xf.shape[0], inputs=[xf], outputs=[((nv,), dtype)],
+        consts=[np.ascontiguousarray(c, dtype=dtype).reshape(-1), knots],
+        chunk=chunk, stats=stats,
+    )
+    return out.reshape(*x.shape[:-1], *vshape)
+
+
+class TensorBernstein:
+    """Tensor-product Bernstein polynomial on a box.
+
+    ``P(x) = sum_{i1..iN} c[i1, .., iN] B_{d1,i1}(u1) ... B_{dN,iN}(uN)`` with
+    ``u = (x - lo) / (hi - lo)`` and ``d_a = c.shape[a] - 1``.
+
+    Parameters
+    ----------
+    c : array_like, shape (d1+1, ..., dN+1, *value_shape)
+        Coefficients; the leading N axes index the basis, the rest is the value shape.
+    lo, hi : array_like, shape (N,), optional
+        The box (``lo < hi`` on every axis); both or neither. Default: the unit box.
+    ndim : int, optional
+        N when no box is given (default ``c.ndim``: scalar values).
+    backend : {"opencl", "numpy"}
+        Default implementation for calls.
+    device : optional
+        Default OpenCL device (see :func:`clinterp.engine.get_runtime`).
+
+    Attributes
+    ----------
+    c : ndarray
+        The coefficients (float32 if given as float32, else float64).
+    lo, hi : ndarray
+        The box, float64.
+    degrees : tuple of int
+        Degree per axis.
+    ndim : int
+        Number of dimensions N.
+    value_shape : tuple of int
+        Shape of one value.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from clinterp import TensorBernstein
+    >>> p = TensorBernstein(np.ones((6, 6, 6, 3)), lo=[0, 0, 0], hi=[2, 2, 2])
+    >>> p(np.array([[1.0, 1.0, 1.0]]), backend="numpy")
+    array([[1., 1., 1.]])
+    """
+
+    def __init__(
+        self,
+        c: ArrayLike,
+        lo: ArrayLike | None = None,
+        hi: ArrayLike | None = None,
+        *,
+        ndim: int | None = None,
+        backend: str = "opencl",
+        device: Any = None,
+    ) -> None:
+        self.backend = check_backend(backend)
+        self.device = device
+        if (lo is None) != (hi is None):
+            raise ValueError("lo and hi must be given together (or neither, for the unit box)")
+        carr = as_real_array(c, "c")
+        if lo is not None:
+            lo_, hi_ = check_box(lo, hi)  # type: ignore[arg-type]
+            n = lo_.size
+            if ndim is not None and check_int(ndim, "ndim", 1) != n:
+                raise ValueError(f"ndim={ndim} contradicts the box of {n} dimension(s)")
+        else:
+            n = check_int(ndim, "ndim", 1) if ndim is not None else carr.ndim
+            if n < 1:
+                raise ValueError(
+                    f"c must have at least 1 dimension, got shape {carr.shape}"
+                )
+            lo_, hi_ = np.zeros(n), np.ones(n)
+        self.c = _check_coefficients(carr, n)
+        self.lo, self.hi = lo_, hi_
+        self.ndim = n
+        self.degrees = tuple(int(s) - 1 for s in self.c.shape[:n])
+        self.value_shape = tuple(int(s) for s in self.c.shape[n:])
+
+    def __repr__(self) -> str:
+        return (
+            f"TensorBernstein(degrees={self.degrees}, value_shape={self.value_shape}, "
+            f"lo={self.lo.tolist()}, hi={self.hi.tolist()})"
+        )
+
+    def __call__(
+        self,
+        x: ArrayLike,
+        *,
+        outside: str = "extrapolate",
+        return_outside: bool = False,
+        backend: str | None = None,
+        device: Any = None,
+        chunk: int | None = None,
+    ) -> np.ndarray | tuple[np.ndarray, int]:
+        """Evaluate at the points ``x``.
+
+        Parameters
+        ----------
+        x : array_like, shape (..., N)
+            Points (not scaled: the box is applied here).
+        outside : {"extrapolate", "clamp", "nan", "raise"}
+            Points outside the box: evaluate the polynomial there, clamp ``u`` to ``[0, 1]``, give
+            NaN, or raise :class:`~clinterp.errors.OutsideDomainError` before any work.
+        return_outside : bool
+            Also return the number of points outside the box.
+        backend : {"opencl", "numpy"}, optional
+            Overrides the object's backend.
+        device : optional
+            Overrides the object's device.
+        chunk : int, optional
+            Points per kernel launch (OpenCL); results do not depend on it.
+
+        Returns
+        -------
+        values : ndarray
+            Shape ``x.shape[:-1] + value_shape``.
+        n_outside : int
+            Only with ``return_outside=True``.
+        """
+        backend = check_backend(backend if backend is not None else self.backend)
+        device = device if device is not None else self.device
+        outside = check_outside(outside)
+        if not isinstance(return_outside, (bool, np.bool_)):
+            raise TypeError(f"return_outside must be a bool, got {return_outside!r}")
+        chunk = _check_chunk(chunk)
+        x = check_points(x, self.ndim)
+        if backend == "numpy":
+            vals = tensor_bernstein_evaluate(self.c, self.lo, self.hi, x, outside)
+            if not return_outside:
+                return vals
+            xd = x.astype(result_dtype(x, self.c), copy=False)
+            return vals, int(np.count_nonzero(outside_mask(xd, self.lo, self.hi)))
+        stats: dict | None = {} if return_outside else None
+        vals = tensor_bernstein_evaluate_cl(
+            self.c, self.lo, self.hi, x, outside, device=device, chunk=chunk, stats=stats
+        )
+        if not return_outside:
+            return vals
+        assert stats is not None
+        return vals, stats["n_outside"]
+
+
+class TensorBSpline:
+    """Tensor-product B-spline, like :class:`scipy.interpolate.NdBSpline`.
+
+    Parameters
+    ----------
+    t : tuple of N array_like
+        Knot vectors in the standard convention, ``len(t[a]) == c.shape[a] + k[a] + 1``.
+    c : array_like, shape (n1, ..., nN, *value_shape)
+        Coefficients.
+    k : int or tuple of N int
+        Degree per axis.
+    extrapolate : bool
+        Default for calls: extend the end pieces outside the base intervals (True) or give NaN.
+    backend : {"opencl", "numpy"}
+        Default implementation for calls.
+    device : optional
+        Default OpenCL device.
+
+    Attributes
+    ----------
+    t : tuple of ndarray
+        The knots (float64).
+    c : ndarray
+        The coefficients.
+    k : tuple of int
+        Degree per axis.
+    ndim : int
+        Number of dimensions N.
+    value_shape : tuple of int
+        Shape of one value.
+    """
+
+    def __init__(
+        self,
+        t: tuple[ArrayLike, ...] | list[ArrayLike],
+        c: ArrayLike,
+        k: int | tuple[int, ...],
+        *,
+        extrapolate: bool = True,
+        backend: str = "opencl",
+        device: Any = None,
+    ) -> None:
+        self.backend = check_backend(backend)
+        self.device = device
+        if not isinstance(extrapolate, (bool, np.bool_)):
+            raise TypeError(f"extrapolate must be a bool, got {extrapolate!r}")
+        self.extrapolate = bool(extrapolate)
+        self.t, self.c, self.k = check_bspline_args(t, c, k)
+        self.ndim = len(self.t)
+        self.value_shape = tuple(int(s) for s in self.c.shape[self.ndim :])
+
+    def __repr__(self) -> str:
+        return (
+            f"TensorBSpline(k={self.k}, shape={self.c.shape[: self.ndim]}, "
+            f"value_shape={self.value_shape}, extrapolate={self.extrapolate})"
+        )
+
+    def __call__(
+        self,
+        x: ArrayLike,
+        *,
+        extrapolate: bool | None = None,
+        backend: str | None = None,
+        device: Any = None,
+        chunk: int | None = None,
+    ) -> np.ndarray:
+        """Evaluate at the points ``x``.
+
+        Parameters
+        ----------
+        x : array_like, shape (..., N)
+            Points.
+        extrapolate : bool, optional
+            Overrides the object's default.
+        backend : {"opencl", "numpy"}, optional
+            Overrides the object's backend.
+        device : optional
+            Overrides the object's device.
+        chunk : int, optional
+            Points per kernel launch (OpenCL).
+
+        Returns
+        -------
+        ndarray
+            Shape ``x.shape[:-1] + value_shape``.
+        """
+        backend = check_backend(backend if backend is not None else self.backend)
+        device = device if device is not None else self.device
+        if extrapolate is None:
+            extrapolate = self.extrapolate
+        if not isinstance(extrapolate, (bool, np.bool_)):
+            raise TypeError(f"extrapolate must be a bool, got {extrapolate!r}")
+        chunk = _check_chunk(chunk)
+        x = check_points(x, self.ndim)
+        if backend == "numpy":
+            return tensor_bspline_evaluate(self.t, self.c, self.k, x, bool(extrapolate))
+        return tensor_bspline_evaluate_cl(
+            self.t, self.c, self.k, x, bool(extrapolate), device=device, chunk=chunk
+        )

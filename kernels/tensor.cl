@@ -1,0 +1,402 @@
+/* Tensor-product Bernstein and B-spline polynomials (owner: clinterp/tensor.py).
+ *
+ * P(u) = sum_{i0..i(N-1)} c[i0, .., i(N-1), v] A_i0(u_0) ... A_i(N-1)(u_(N-1)),  N = NDIM in 1..4,
+ * NV value components, coefficients row-major (K0, .., K(N-1), NV).
+ *
+ * tensor_bernstein: LANES points per work-item, held in the lanes of real vectors (float16 /
+ * double8 by default), so every arithmetic statement below is one SIMD instruction over LANES
+ * points. The per-axis Bernstein values come from the triangular recurrence (no powers, no
+ * binomials); the sum is contracted axis by axis, innermost (last) axis first, with compile-time
+ * loop bounds; each coefficient is a scalar uniform across the lanes (read from global memory).
+ *
+ * Compile-time constants: NDIM, D0..D3 (degree per axis; unused axes 0), NV, OUTSIDE (a code of
+ * common.h), COUNT (write a per-point outside flag), SOA (1: the coordinates arrive as NDIM
+ * separate arrays x0..x3 of shape (n,); 0: one array x of shape (n, NDIM)), LANES.
+ *
+ * tensor_bspline: one point per work-item (coefficients are gathered per point, so lanes would
+ * not share them): the interval by binary search in each knot vector, the k+1 non-zero basis
+ * values by the Cox-de Boor triangle (de Boor's BSPLVB), then the same axis-by-axis contraction
+ * over the (k0+1)x..x(k(N-1)+1) block of coefficients.
+ */
+
+#ifndef KIND
+#define KIND 0 /* 0: tensor_bernstein, 1: tensor_bspline */
+#endif
+
+#define CAT_(a, b) a##b
+#define CAT(a, b) CAT_(a, b)
+
+#ifndef NDIM
+#define NDIM 1
+#endif
+#ifndef D0
+#define D0 0
+#endif
+#ifndef D1
+#define D1 0
+#endif
+#ifndef D2
+#define D2 0
+#endif
+#ifndef D3
+#define D3 0
+#endif
+#ifndef NV
+#define NV 1
+#endif
+#ifndef OUTSIDE
+#define OUTSIDE OUTSIDE_EXTRAPOLATE
+#endif
+#ifndef COUNT
+#define COUNT 0
+#endif
+#ifndef SOA
+#define SOA 0
+#endif
+
+#define K0 (D0 + 1)
+#define K1 (D1 + 1)
+#define K2 (D2 + 1)
+#define K3 (D3 + 1)
+
+#ifndef LANES
+#if REAL_IS_DOUBLE
+#define LANES 8
+#else
+#define LANES 16
+#endif
+#endif
+
+#if REAL_IS_DOUBLE
+typedef CAT(double, LANES) vec_t;
+typedef CAT(long, LANES) mask_t;
+#else
+typedef CAT(float, LANES) vec_t;
+typedef CAT(int, LANES) mask_t;
+#endif
+typedef CAT(uchar, LANES) flag_t;
+#define VLOAD CAT(vload, LANES)
+#define VSTORE CAT(vstore, LANES)
+#define CONVERT_FLAG CAT(convert_uchar, LANES)
+
+/* b[0..D] = Bernstein basis of degree D at u (vector lanes), triangular recurrence
+ * B_{j,k} = (1-u) B_{j-1,k} + u B_{j-1,k-1}, updated in place from the top. */
+#define BERNSTEIN(b, D, u)                                   \
+    do {                                                     \
+        const vec_t u_ = (u);                                \
+        const vec_t w_ = (vec_t)(REAL(1)) - u_;              \
+        b[0] = (vec_t)(REAL(1));                             \
+        for (int j_ = 1; j_ <= (D); ++j_) {                  \
+            b[j_] = u_ * b[j_ - 1];                          \
+            for (int k_ = j_ - 1; k_ > 0; --k_)              \
+                b[k_] = w_ * b[k_] + u_ * b[k_ - 1];         \
+            b[0] = w_ * b[0];                                \
+        }                                                    \
+    } while (0)
+
+#if SOA
+#define X_ARGS global const real_t *x0 X_ARG1 X_ARG2 X_ARG3
+#define X_ARG1
+#define X_ARG2
+#define X_ARG3
+#if NDIM > 1
+#undef X_ARG1
+#define X_ARG1 , global const real_t *x1
+#endif
+#if NDIM > 2
+#undef X_ARG2
+#define X_ARG2 , global const real_t *x2
+#endif
+#if NDIM > 3
+#undef X_ARG3
+#define X_ARG3 , global const real_t *x3
+#endif
+#else
+#define X_ARGS global const real_t *x
+#endif
+
+#if COUNT
+#define FLAG_ARG , global uchar *flags
+#else
+#define FLAG_ARG
+#endif
+
+/* one axis of a full block of LANES points: u = (x - lo) / (hi - lo), with the outside rule */
+#define AXIS_FULL(a, xv)                                                            \
+    {                                                                               \
+        const vec_t xa_ = (xv);                                                     \
+        const real_t lo_ = box[a], hi_ = box[NDIM + a];                             \
+        out_m = out_m | (xa_ < (vec_t)lo_) | (xa_ > (vec_t)hi_);                    \
+        u[a] = (xa_ - (vec_t)lo_) / (vec_t)(hi_ - lo_);                             \
+        if (OUTSIDE == OUTSIDE_CLAMP)                                               \
+            u[a] = fmin(fmax(u[a], (vec_t)(REAL(0))), (vec_t)(REAL(1)));            \
+    }
+
+#if KIND == 0
+kernel void tensor_bernstein(const int n, X_ARGS, global real_t *out FLAG_ARG,
+                             global const real_t *coef, global const real_t *box)
+{
+    const int base = (int)get_global_id(0) * LANES;
+    if (base >= n) return;
+    const bool full = base + LANES <= n;
+
+    /* ---- load LANES points (the tail item pads with lo, a point inside the box) ---- */
+    vec_t xs[NDIM];
+    if (full) {
+#if SOA
+        xs[0] = VLOAD(0, x0 + base);
+#if NDIM > 1
+        xs[1] = VLOAD(0, x1 + base);
+#endif
+#if NDIM > 2
+        xs[2] = VLOAD(0, x2 + base);
+#endif
+#if NDIM > 3
+        xs[3] = VLOAD(0, x3 + base);
+#endif
+#else
+        real_t t_[NDIM][LANES];
+        for (int l = 0; l < LANES; ++l)
+            for (int a = 0; a < NDIM; ++a) t_[a][l] = x[(base + l) * NDIM + a];
+        for (int a = 0; a < NDIM; ++a) xs[a] = VLOAD(0, t_[a]);
+#endif
+    } else {
+        real_t t_[NDIM][LANES];
+        for (int l = 0; l < LANES; ++l) {
+            const bool ok = base + l < n;
+            const int p = ok ? base + l : base;
+#if SOA
+            t_[0][l] = ok ? x0[p] : box[0];
+#if NDIM > 1
+            t_[1][l] = ok ? x1[p] : box[1];
+#endif
+#if NDIM > 2
+            t_[2][l] = ok ? x2[p] : box[2];
+#endif
+#if NDIM > 3
+            t_[3][l] = ok ? x3[p] : box[3];
+#endif
+#else
+            for (int a = 0; a < NDIM; ++a) t_[a][l] = ok ? x[p * NDIM + a] : box[a];
+#endif
+        }
+        for (int a = 0; a < NDIM; ++a) xs[a] = VLOAD(0, t_[a]);
+    }
+
+    /* ---- scale to the box, outside rule, 1-D bases ---- */
+    mask_t out_m = (mask_t)(0);
+    vec_t u[NDIM];
+    AXIS_FULL(0, xs[0]);
+    vec_t b0[K0];
+    BERNSTEIN(b0, D0, u[0]);
+#if NDIM > 1
+    AXIS_FULL(1, xs[1]);
+    vec_t b1[K1];
+    BERNSTEIN(b1, D1, u[1]);
+#endif
+#if NDIM > 2
+    AXIS_FULL(2, xs[2]);
+    vec_t b2[K2];
+    BERNSTEIN(b2, D2, u[2]);
+#endif
+#if NDIM > 3
+    AXIS_FULL(3, xs[3]);
+    vec_t b3[K3];
+    BERNSTEIN(b3, D3, u[3]);
+#endif
+
+    /* ---- contraction, last axis first ---- */
+    vec_t acc0[NV];
+    for (int v = 0; v < NV; ++v) acc0[v] = (vec_t)(REAL(0));
+    for (int i0 = 0; i0 < K0; ++i0) {
+#if NDIM == 1
+        for (int v = 0; v < NV; ++v) acc0[v] += coef[i0 * NV + v] * b0[i0];
+#else
+        vec_t acc1[NV];
+        for (int v = 0; v < NV; ++v) acc1[v] = (vec_t)(REAL(0));
+        for (int i1 = 0; i1 < K1; ++i1) {
+#if NDIM == 2
+            for (int v = 0; v < NV; ++v) acc1[v] += coef[(i0 * K1 + i1) * NV + v] * b1[i1];
+#else
+            vec_t acc2[NV];
+            for (int v = 0; v < NV; ++v) acc2[v] = (vec_t)(REAL(0));
+            for (int i2 = 0; i2 < K2; ++i2) {
+#if NDIM == 3
+                for (int v = 0; v < NV; ++v)
+                    acc2[v] += coef[((i0 * K1 + i1) * K2 + i2) * NV + v] * b2[i2];
+#else
+                vec_t acc3[NV];
+                for (int v = 0; v < NV; ++v) acc3[v] = (vec_t)(REAL(0));
+                for (int i3 = 0; i3 < K3; ++i3)
+                    for (int v = 0; v < NV; ++v)
+                        acc3[v] += coef[(((i0 * K1 + i1) * K2 + i2) * K3 + i3) * NV + v] * b3[i3];
+                for (int v = 0; v < NV; ++v) acc2[v] += acc3[v] * b2[i2];
+#endif
+            }
+            for (int v = 0; v < NV; ++v) acc1[v] += acc2[v] * b1[i1];
+#endif
+        }
+        for (int v = 0; v < NV; ++v) acc0[v] += acc1[v] * b0[i0];
+#endif
+    }
+
+#if OUTSIDE == OUTSIDE_NAN
+    for (int v = 0; v < NV; ++v) acc0[v] = select(acc0[v], (vec_t)(REAL_NAN), out_m);
+#endif
+
+    /* ---- store (interleave the NV components of each point) ---- */
+    real_t o_[LANES * NV];
+    if (NV == 1) {
+        VSTORE(acc0[0], 0, o_);
+    } else {
+        real_t c_[NV][LANES];
+        for (int v = 0; v < NV; ++v) VSTORE(acc0[v], 0, c_[v]);
+        for (int l = 0; l < LANES; ++l)
+            for (int v = 0; v < NV; ++v) o_[l * NV + v] = c_[v][l];
+    }
+    if (full) {
+        for (int j = 0; j < LANES * NV; ++j) out[base * NV + j] = o_[j];
+#if COUNT
+        VSTORE(CONVERT_FLAG(out_m & (mask_t)(1)), 0, flags + base);
+#endif
+    } else {
+        const int m = n - base;
+        for (int j = 0; j < m * NV; ++j) out[base * NV + j] = o_[j];
+#if COUNT
+        uchar f_[LANES];
+        VSTORE(CONVERT_FLAG(out_m & (mask_t)(1)), 0, f_);
+        for (int l = 0; l < m; ++l) flags[base + l] = f_[l];
+#endif
+    }
+}
+#endif /* KIND == 0 */
+
+/* ======================================================================================== */
+/* Tensor-product B-spline: one point per work-item.                                        */
+/* Compile-time: NDIM, K0..K3 (degrees: BK0..BK3), N0..N3 (coefficients per axis),           */
+/* L0..L3 (last non-empty interval per axis), TOFF0..TOFF3 (offset of each knot vector in   */
+/* the concatenated knot table), EXTRAP (1: extend end pieces; 0: NaN outside), NV.         */
+/* ======================================================================================== */
+
+#ifndef BK0
+#define BK0 0
+#endif
+#ifndef BK1
+#define BK1 0
+#endif
+#ifndef BK2
+#define BK2 0
+#endif
+#ifndef BK3
+#define BK3 0
+#endif
+#ifndef N0
+#define N0 1
+#endif
+#ifndef N1
+#define N1 1
+#endif
+#ifndef N2
+#define N2 1
+#endif
+#ifndef N3
+#define N3 1
+#endif
+#ifndef EXTRAP
+#define EXTRAP 1
+#endif
+
+/* i in [k, last] with t[i] <= x < t[i+1] (clipped at both ends), then the k+1 basis values
+ * N_{i-k..i, k}(x) into b (BSPLVB; 0/0 cannot occur because t[i] < t[i+1]). */
+#define BSPL_AXIS(a, BK, NA, LA, TOFF)                                               \
+    {                                                                               \
+        global const real_t *t_ = knots + (TOFF);                                   \
+        const real_t xa_ = xp[a];                                                   \
+        if (!EXTRAP && (xa_ < t_[BK] || xa_ > t_[NA])) outside = true;              \
+        int lo_ = BK, hi_ = (LA);                                                   \
+        if (xa_ < t_[BK + 1]) hi_ = BK;                                             \
+        else if (xa_ >= t_[LA]) lo_ = (LA);                                         \
+        while (lo_ < hi_) { /* largest i in [lo_, hi_] with t[i] <= x */            \
+            const int mid_ = (lo_ + hi_ + 1) / 2;                                   \
+            if (t_[mid_] <= xa_) lo_ = mid_; else hi_ = mid_ - 1;                   \
+        }                                                                           \
+        start[a] = lo_ - BK;                                                        \
+        real_t left_[BK + 1], right_[BK + 1];                                       \
+        bb[a][0] = REAL(1);                                                         \
+        for (int j = 1; j <= BK; ++j) {                                             \
+            left_[j] = xa_ - t_[lo_ + 1 - j];                                       \
+            right_[j] = t_[lo_ + j] - xa_;                                          \
+            real_t saved = REAL(0);                                                 \
+            for (int r = 0; r < j; ++r) {                                           \
+                const real_t tmp = bb[a][r] / (right_[r + 1] + left_[j - r]);       \
+                bb[a][r] = saved + right_[r + 1] * tmp;                             \
+                saved = left_[j - r] * tmp;                                         \
+            }                                                                       \
+            bb[a][j] = saved;                                                       \
+        }                                                                           \
+    }
+
+#define BKM (BK0 > BK1 ? (BK0 > BK2 ? (BK0 > BK3 ? BK0 : BK3) : (BK2 > BK3 ? BK2 : BK3)) \
+                       : (BK1 > BK2 ? (BK1 > BK3 ? BK1 : BK3) : (BK2 > BK3 ? BK2 : BK3)))
+
+#if KIND == 1
+kernel void tensor_bspline(const int n, global const real_t *x, global real_t *out,
+                           global const real_t *coef, global const real_t *knots)
+{
+    const int p = (int)get_global_id(0);
+    if (p >= n) return;
+    real_t xp[NDIM];
+    for (int a = 0; a < NDIM; ++a) xp[a] = x[p * NDIM + a];
+    real_t bb[NDIM][BKM + 1];
+    int start[NDIM];
+    bool outside = false;
+    BSPL_AXIS(0, BK0, N0, L0, TOFF0);
+#if NDIM > 1
+    BSPL_AXIS(1, BK1, N1, L1, TOFF1);
+#endif
+#if NDIM > 2
+    BSPL_AXIS(2, BK2, N2, L2, TOFF2);
+#endif
+#if NDIM > 3
+    BSPL_AXIS(3, BK3, N3, L3, TOFF3);
+#endif
+
+    real_t acc0[NV];
+    for (int v = 0; v < NV; ++v) acc0[v] = REAL(0);
+    for (int j0 = 0; j0 <= BK0; ++j0) {
+        const int r0 = start[0] + j0;
+#if NDIM == 1
+        for (int v = 0; v < NV; ++v) acc0[v] += coef[r0 * NV + v] * bb[0][j0];
+#else
+        real_t acc1[NV];
+        for (int v = 0; v < NV; ++v) acc1[v] = REAL(0);
+        for (int j1 = 0; j1 <= BK1; ++j1) {
+            const int r1 = r0 * N1 + start[1] + j1;
+#if NDIM == 2
+            for (int v = 0; v < NV; ++v) acc1[v] += coef[r1 * NV + v] * bb[1][j1];
+#else
+            real_t acc2[NV];
+            for (int v = 0; v < NV; ++v) acc2[v] = REAL(0);
+            for (int j2 = 0; j2 <= BK2; ++j2) {
+                const int r2 = r1 * N2 + start[2] + j2;
+#if NDIM == 3
+                for (int v = 0; v < NV; ++v) acc2[v] += coef[r2 * NV + v] * bb[2][j2];
+#else
+                real_t acc3[NV];
+                for (int v = 0; v < NV; ++v) acc3[v] = REAL(0);
+                for (int j3 = 0; j3 <= BK3; ++j3) {
+                    const int r3 = r2 * N3 + start[3] + j3;
+                    for (int v = 0; v < NV; ++v) acc3[v] += coef[r3 * NV + v] * bb[3][j3];
+                }
+                for (int v = 0; v < NV; ++v) acc2[v] += acc3[v] * bb[2][j2];
+#endif
+            }
+            for (int v = 0; v < NV; ++v) acc1[v] += acc2[v] * bb[1][j1];
+#endif
+        }
+        for (int v = 0; v < NV; ++v) acc0[v] += acc1[v] * bb[0][j0];
+#endif
+    }
+    for (int v = 0; v < NV; ++v) out[p * NV + v] = outside ? REAL_NAN : acc0[v];
+}
+#endif /* KIND == 1 */
