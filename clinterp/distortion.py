@@ -1,0 +1,661 @@
+"""3-D distortion correction: fit a tensor-product polynomial measured → truth, apply, store.
+
+The cookbook's calibration example: scale the measured points to a box (:func:`scale_to_box`),
+fit ``p = sum_{ijk} c_{ijk} B_i(u_x) B_j(u_y) B_k(u_z)`` by least squares to the known truth,
+and correct new measurements with the same box. The box is part of the model (ERRATA 7) and is
+saved with the coefficients in a versioned, pickle-free model file (:meth:`DistortionModel.save`,
+:func:`load_model`).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import tempfile
+import zipfile
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ._validate import (
+    as_real_array,
+    check_backend,
+    check_int,
+    check_knots,
+    check_outside,
+    result_dtype,
+)
+from .errors import ModelFileError
+from .fitting import tensor_fit, uniform_clamped_knots
+from .reference.tensor import outside_mask, raise_if_outside
+
+__all__ = ["DistortionModel", "FitStats", "fit_distortion", "load_model", "scale_to_box"]
+
+FORMAT_NAME = "clinterp-distortion-model"
+FORMAT_VERSION = 1
+_BASES = ("bernstein", "bspline")
+#: default number of interior knots per axis for ``basis="bspline"``
+DEFAULT_N_KNOTS = 2
+
+
+def scale_to_box(x: ArrayLike, lo: ArrayLike, hi: ArrayLike) -> np.ndarray:
+    """The cookbook's ScaleToBox: ``(x - lo) / (hi - lo)`` per coordinate.
+
+    Parameters
+    ----------
+    x : array_like, shape (..., d)
+        Points.
+    lo, hi : array_like, shape (d,) or scalar
+        The box; ``lo < hi`` on every axis.
+
+    Returns
+    -------
+    ndarray
+        Shape of ``x``; the box maps to ``[0, 1]^d``. float32 for float32 input, else float64.
+    """
+    xx = as_real_array(x, "x", min_ndim=1)
+    d = xx.shape[-1]
+    dt = result_dtype(xx)
+    bounds = []
+    for name, v in (("lo", lo), ("hi", hi)):
+        arr = as_real_array(v, name, dtype=np.float64, ndim=(0, 1))
+        if arr.ndim == 0:
+            arr = np.full(d, float(arr))
+        if arr.shape != (d,):
+            raise ValueError(
+                f"{name} must be a scalar or have shape ({d},) to match x of shape {xx.shape}, "
+                f"got shape {arr.shape}"
+            )
+        bounds.append(arr)
+    blo, bhi = bounds
+    _check_box(blo, bhi)
+    return ((xx - blo) / (bhi - blo)).astype(dt, copy=False)
+
+
+def _check_box(lo: np.ndarray, hi: np.ndarray, what: str = "box") -> None:
+    bad = ~(lo < hi)
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise ValueError(
+            f"degenerate {what} on axis {i}: need lo < hi, got lo={lo[i]!r}, hi={hi[i]!r}"
+        )
+
+
+# --------------------------------------------------------------------------------------------
+# statistics
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class FitStats:
+    """Diagnostics of a distortion fit.
+
+    Residuals are ``truth - measured`` (before) and ``truth - model(measured)`` (after, the
+    fitted values in float64). Per axis: RMS ``sqrt(mean(r_a**2))`` and max ``max|r_a|``;
+    overall: RMS of the 3-D residual length ``sqrt(mean(|r|**2))`` and its maximum ``max |r|``.
+
+    Attributes
+    ----------
+    n_samples : int
+        Number of point pairs fitted.
+    n_coefficients : int
+        Basis functions per output component.
+    rank : int
+        Numerical rank of the design matrix.
+    condition : float
+        2-norm condition number of the column-scaled design matrix.
+    rms_before, max_before : tuple of 3 float
+        Per-axis RMS and max residual of the uncorrected measurements.
+    rms_before_total, max_before_total : float
+        Overall RMS and max 3-D error of the uncorrected measurements.
+    rms_after, max_after : tuple of 3 float
+        Per-axis RMS and max residual after correction.
+    rms_after_total, max_after_total : float
+        Overall RMS and max 3-D error after correction.
+    """
+
+    n_samples: int
+    n_coefficients: int
+    rank: int
+    condition: float
+    rms_before: tuple[float, float, float]
+    max_before: tuple[float, float, float]
+    rms_before_total: float
+    max_before_total: float
+    rms_after: tuple[float, float, float]
+    max_after: tuple[float, float, float]
+    rms_after_total: float
+    max_after_total: float
+
+    @staticmethod
+    def residual_summary(residual: np.ndarray) -> tuple[tuple[float, ...], tuple[float, ...],
+                                                        float, float]:
+        """``(rms per axis, max per axis, overall rms, overall max)`` of ``(n, 3)`` residuals."""
+        r = np.asarray(residual, dtype=np.float64)
+        rms = tuple(float(v) for v in np.sqrt(np.mean(r * r, axis=0)))
+        mx = tuple(float(v) for v in np.max(np.abs(r), axis=0))
+        length2 = np.sum(r * r, axis=1)
+        return rms, mx, float(np.sqrt(np.mean(length2))), float(np.sqrt(np.max(length2)))
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-compatible dict (tuples become lists)."""
+        d = asdict(self)
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in d.items()}
+
+    @classmethod
+    def from_dict(cls, d: Any) -> FitStats:
+        """Inverse of :meth:`to_dict`, validating every field (ValueError on a bad one)."""
+        if not isinstance(d, dict):
+            raise ValueError(f"stats must be an object, got {type(d).__name__}")
+        names = [f.name for f in fields(cls)]
+        missing = [n for n in names if n not in d]
+        extra = [n for n in d if n not in names]
+        if missing or extra:
+            raise ValueError(f"stats fields: missing {missing}, unexpected {extra}")
+        out: dict[str, Any] = {}
+        for f in fields(cls):
+            v = d[f.name]
+            if f.name in ("n_samples", "n_coefficients", "rank"):
+                if not isinstance(v, int) or isinstance(v, bool) or v < 0:
+                    raise ValueError(f"stats.{f.name} must be a non-negative int, got {v!r}")
+                out[f.name] = v
+            elif f.name.endswith("_total") or f.name == "condition":
+                if not _is_num(v) or v < 0:
+                    raise ValueError(f"stats.{f.name} must be a non-negative number, got {v!r}")
+                out[f.name] = float(v)
+            else:
+                if not (isinstance(v, list) and len(v) == 3 and all(_is_num(x) for x in v)):
+                    raise ValueError(f"stats.{f.name} must be a list of 3 numbers, got {v!r}")
+                out[f.name] = tuple(float(x) for x in v)
+        return cls(**out)
+
+
+def _is_num(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and not math.isnan(v)
+
+
+# --------------------------------------------------------------------------------------------
+# the model
+# --------------------------------------------------------------------------------------------
+
+
+def _expected_coef_shape(
+    basis: str, degree: tuple[int, ...], knots: tuple[np.ndarray, ...] | None
+) -> tuple[int, ...]:
+    if basis == "bernstein":
+        return (*(d + 1 for d in degree), 3)
+    assert knots is not None
+    return (*(t.size - d - 1 for t, d in zip(knots, degree)), 3)
+
+
+class DistortionModel:
+    """A fitted 3-D distortion correction ``measured -> truth``.
+
+    Usually made by :func:`fit_distortion` or :func:`load_model`; the constructor validates a
+    complete description.
+
+    Parameters
+    ----------
+    basis : {"bernstein", "bspline"}
+        The tensor basis.
+    degree : int or tuple of 3 int
+        Degree per axis (polynomial degree, or spline degree).
+    box : (array_like, array_like)
+        ``(lo, hi)``, each of shape (3,), ``lo < hi``: the box the measured points are scaled
+        to (ERRATA 7: stored with the coefficients).
+    coefficients : array_like, shape (m_x, m_y, m_z, 3)
+        Coefficients; ``m_a = degree_a + 1`` (Bernstein) or ``len(knots[a]) - degree_a - 1``.
+    knots : tuple of 3 array_like, optional
+        ``bspline`` only: knot vectors per axis in measured coordinates (standard convention).
+    stats : FitStats, optional
+        Diagnostics of the fit.
+
+    Attributes
+    ----------
+    basis, degree, box, knots, coefficients, stats
+        As given (``box`` as a pair of float64 arrays, ``coefficients`` float64, read-only).
+    """
+
+    def __init__(
+        self,
+        basis: str,
+        degree: int | tuple[int, int, int],
+        box: tuple[ArrayLike, ArrayLike],
+        coefficients: ArrayLike,
+        knots: tuple[ArrayLike, ArrayLike, ArrayLike] | None = None,
+        stats: FitStats | None = None,
+    ) -> None:
+        if basis not in _BASES:
+            raise ValueError(f"basis must be one of {_BASES}, got {basis!r}")
+        self.basis = basis
+        self.degree = _degree3(degree)
+        self.box = _box_pair(box)
+        if basis == "bspline":
+            if knots is None or len(knots) != 3:
+                raise ValueError("basis='bspline' needs knots: a knot vector per axis (3)")
+            self.knots: tuple[np.ndarray, ...] | None = tuple(
+                check_knots(t, d, name=f"knots[{a}]") for a, (t, d) in
+                enumerate(zip(knots, self.degree))
+            )
+        elif knots is not None:
+            raise ValueError("knots are only used with basis='bspline'")
+        else:
+            self.knots = None
+        c = as_real_array(coefficients, "coefficients", dtype=np.float64)
+        want = _expected_coef_shape(basis, self.degree, self.knots)
+        if c.shape != want:
+            raise ValueError(
+                f"coefficients must have shape {want} for basis={basis!r}, degree "
+                f"{self.degree}, got shape {c.shape}"
+            )
+        self.coefficients = np.array(c, dtype=np.float64, order="C")
+        self.coefficients.flags.writeable = False
+        if stats is not None and not isinstance(stats, FitStats):
+            raise TypeError(f"stats must be a FitStats, got {type(stats).__name__}")
+        self.stats = stats
+        self._evaluators: dict[str, Any] = {}
+
+    @property
+    def evaluator(self) -> Any:
+        """The float64 :class:`~clinterp.TensorBernstein` / :class:`~clinterp.TensorBSpline`."""
+        return self._evaluator_for(np.dtype(np.float64))
+
+    def _evaluator_for(self, dtype: np.dtype) -> Any:
+        """Evaluator with the coefficients in ``dtype`` (float32 points are corrected in
+        float32, as every clinterp evaluator does), built once per dtype."""
+        key = np.dtype(dtype).name
+        ev = self._evaluators.get(key)
+        if ev is None:
+            c = self.coefficients.astype(dtype)
+            if self.basis == "bernstein":
+                from .tensor import TensorBernstein
+
+                ev = TensorBernstein(c, lo=self.box[0], hi=self.box[1], ndim=3)
+            else:
+                from .tensor import TensorBSpline
+
+                assert self.knots is not None
+                ev = TensorBSpline(self.knots, c, self.degree)
+            self._evaluators[key] = ev
+        return ev
+
+    def correct(
+        self,
+        points: ArrayLike,
+        *,
+        outside: str = "extrapolate",
+        return_outside: bool = False,
+        backend: str = "opencl",
+        device: Any = None,
+        chunk: int | None = None,
+    ) -> np.ndarray | tuple[np.ndarray, int]:
+        """Correct measured points.
+
+        Parameters
+        ----------
+        points : array_like, shape (..., 3)
+            Measured points.
+        outside : {"extrapolate", "clamp", "nan", "raise"}
+            Points outside the model's (closed) box: extend the polynomial / end spline pieces,
+            clamp the point to the box, give NaN, or raise
+            :class:`~clinterp.errors.OutsideDomainError` before any work.
+        return_outside : bool
+            Also return the number of points outside the box.
+        backend : {"opencl", "numpy"}
+            The OpenCL kernels or the numpy reference.
+        device : optional
+            OpenCL device (index, name or ``pyopencl.Device``).
+        chunk : int, optional
+            Points per kernel launch.
+
+        Returns
+        -------
+        ndarray, shape (..., 3)
+            Corrected points: float32 for float32 input (computed in float32 with the
+            coefficients rounded to float32), else float64. With ``return_outside``,
+            ``(points, n_outside)``.
+        """
+        p = as_real_array(points, "points", min_ndim=1)
+        if p.shape[-1] != 3:
+            raise ValueError(f"points must have shape (..., 3), got shape {p.shape}")
+        check_outside(outside)
+        check_backend(backend)
+        if not isinstance(return_outside, (bool, np.bool_)):
+            raise TypeError(f"return_outside must be a bool, got {return_outside!r}")
+        lead = p.shape[:-1]
+        flat = p.reshape(-1, 3)
+        ev = self._evaluator_for(flat.dtype)
+        if self.basis == "bernstein":
+            res = ev(flat, outside=outside, return_outside=bool(return_outside),
+                     backend=backend, device=device, chunk=chunk)
+            vals, n_out = res if return_outside else (res, 0)
+        else:
+            lo, hi = self.box
+            if outside == "raise":
+                raise_if_outside(flat, lo, hi)
+            mask = outside_mask(flat, lo, hi)
+            n_out = int(np.count_nonzero(mask))
+            if outside == "clamp" and n_out:
+                flat = np.clip(flat, lo.astype(flat.dtype), hi.astype(flat.dtype))
+            vals = ev(flat, extrapolate=True, backend=backend, device=device, chunk=chunk)
+            if outside == "nan" and n_out:
+                vals = np.array(vals, copy=True)
+                vals[mask] = np.nan
+        vals = np.asarray(vals).reshape((*lead, 3))
+        if return_outside:
+            return vals, int(n_out)
+        return vals
+
+    __call__ = correct
+
+    def header(self) -> dict[str, Any]:
+        """The JSON header written by :meth:`save`."""
+        from . import __version__
+
+        return {
+            "format": FORMAT_NAME,
+            "format_version": FORMAT_VERSION,
+            "clinterp_version": __version__,
+            "basis": self.basis,
+            "degree": list(self.degree),
+            "box": {"lo": self.box[0].tolist(), "hi": self.box[1].tolist()},
+            "knots": None if self.knots is None else [t.tolist() for t in self.knots],
+            "coefficient_shape": list(self.coefficients.shape),
+            "coefficient_dtype": "float64",
+            "coefficients_sha256": _sha(self.coefficients),
+            "stats": None if self.stats is None else self.stats.to_dict(),
+        }
+
+    def save(self, path: str | os.PathLike[str]) -> None:
+        """Write the model to ``path`` (an ``.npz`` archive, no pickle; written atomically).
+
+        The archive holds ``header`` (a JSON string: format name and version, clinterp version,
+        basis, degree, box, knots, coefficient shape and checksum, fit stats) and
+        ``coefficients``. The name is used as given (no extension is appended).
+        """
+        path = Path(path)
+        header = json.dumps(self.header(), allow_nan=True)
+        fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".npz", dir=path.parent or ".")
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                np.savez(fh, header=np.array(header), coefficients=self.coefficients)
+            os.replace(tmp, path)
+        except BaseException:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+            raise
+
+    def __repr__(self) -> str:
+        lo, hi = self.box
+        return (f"DistortionModel(basis={self.basis!r}, degree={self.degree}, "
+                f"box=({lo.tolist()}, {hi.tolist()}), coefficients{self.coefficients.shape})")
+
+
+def _sha(a: np.ndarray) -> str:
+    return hashlib.sha256(np.ascontiguousarray(a, dtype="<f8").tobytes()).hexdigest()
+
+
+def _degree3(degree: Any) -> tuple[int, int, int]:
+    if isinstance(degree, (tuple, list, np.ndarray)):
+        if len(degree) != 3:
+            raise ValueError(f"degree must be an int or 3 ints (x, y, z), got {len(degree)} values")
+        d = tuple(check_int(v, f"degree[{i}]", 0) for i, v in enumerate(degree))
+        return d  # type: ignore[return-value]
+    v = check_int(degree, "degree", 0)
+    return (v, v, v)
+
+
+def _box_pair(box: Any) -> tuple[np.ndarray, np.ndarray]:
+    if not isinstance(box, (tuple, list)) or len(box) != 2:
+        raise ValueError(f"box must be a pair (lo, hi) of 3-vectors, got {box!r}")
+    lo = as_real_array(box[0], "box lo", dtype=np.float64, ndim=1)
+    hi = as_real_array(box[1], "box hi", dtype=np.float64, ndim=1)
+    if lo.shape != (3,) or hi.shape != (3,):
+        raise ValueError(
+            f"box lo and hi must have shape (3,), got shapes {lo.shape} and {hi.shape}"
+        )
+    _check_box(lo, hi)
+    return lo.copy(), hi.copy()
+
+
+# --------------------------------------------------------------------------------------------
+# fitting
+# --------------------------------------------------------------------------------------------
+
+
+def fit_distortion(
+    measured: ArrayLike,
+    truth: ArrayLike,
+    degree: int | tuple[int, int, int] = 5,
+    *,
+    basis: str = "bernstein",
+    margin: float = 0.0,
+    box: tuple[ArrayLike, ArrayLike] | None = None,
+    n_knots: int | tuple[int, int, int] | None = None,
+) -> DistortionModel:
+    """Fit a distortion correction mapping measured points to their known truth.
+
+    Parameters
+    ----------
+    measured : array_like, shape (n, 3)
+        What the sensor reported.
+    truth : array_like, shape (n, 3)
+        The known positions.
+    degree : int or tuple of 3 int
+        Degree per axis (Bernstein polynomial degree, or spline degree). Degree 5 has
+        ``6**3 = 216`` coefficients per output, so needs well over 216 well-spread samples.
+    basis : {"bernstein", "bspline"}
+        Tensor Bernstein polynomials on the box, or tensor B-splines with uniform clamped knots
+        on the box.
+    margin : float
+        Relative margin: the measured bounding box grows by ``margin * (hi - lo)`` on each side
+        (>= 0). Not combinable with ``box``.
+    box : (array_like, array_like), optional
+        Explicit box ``(lo, hi)``, each of shape (3,).
+    n_knots : int or tuple of 3 int, optional
+        ``bspline`` only: interior knots per axis (default 2); ``n_knots + degree + 1``
+        coefficients per axis.
+
+    Returns
+    -------
+    DistortionModel
+        With its :class:`FitStats` in ``stats``.
+
+    Raises
+    ------
+    FitError
+        Too few samples for the degree, or samples that do not determine the model (for example
+        all on a tilted plane).
+    ValueError, TypeError
+        Bad shapes, NaN, mismatched lengths, a degenerate box (for example all points with the
+        same z), a negative margin.
+    """
+    m = as_real_array(measured, "measured", dtype=np.float64, ndim=2, allow_empty=False)
+    if m.shape[1] != 3:
+        raise ValueError(f"measured must have shape (n, 3), got shape {m.shape}")
+    tr = as_real_array(truth, "truth", dtype=np.float64, ndim=2)
+    if tr.shape != m.shape:
+        raise ValueError(
+            f"truth must have the shape of measured {m.shape} (one true point per measured "
+            f"point), got shape {tr.shape}"
+        )
+    if basis not in _BASES:
+        raise ValueError(f"basis must be one of {_BASES}, got {basis!r}")
+    deg = _degree3(degree)
+    if isinstance(margin, bool) or not isinstance(margin, (int, float, np.floating, np.integer)):
+        raise TypeError(f"margin must be a number, got {type(margin).__name__}")
+    if not (math.isfinite(margin) and margin >= 0):
+        raise ValueError(f"margin must be a finite number >= 0, got {margin!r}")
+    if box is not None:
+        if margin != 0:
+            raise ValueError("give either box or margin, not both")
+        lo, hi = _box_pair(box)
+    else:
+        lo, hi = m.min(axis=0), m.max(axis=0)
+        bad = ~(lo < hi)
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise ValueError(
+                f"degenerate box: all measured points have {'xyz'[i]} = {lo[i]!r}; the "
+                "bounding box is flat on that axis (give a box, or points spread in 3-D)"
+            )
+        pad = margin * (hi - lo)
+        lo, hi = lo - pad, hi + pad
+    knots = None
+    if basis == "bspline":
+        nk = (DEFAULT_N_KNOTS,) * 3 if n_knots is None else _n_knots3(n_knots)
+        knots = tuple(uniform_clamped_knots(float(lo[a]), float(hi[a]), deg[a], nk[a])
+                      for a in range(3))
+    elif n_knots is not None:
+        raise ValueError("n_knots is only used with basis='bspline'")
+    fit = tensor_fit(m, tr, deg, basis=basis, lo=lo, hi=hi, t=knots,
+                     what=f"distortion fit ({basis}, degree {deg})")
+    assert fit.fitted is not None
+    before = FitStats.residual_summary(tr - m)
+    after = FitStats.residual_summary(tr - fit.fitted)
+    stats = FitStats(
+        n_samples=fit.info.n_samples,
+        n_coefficients=fit.info.n_coefficients,
+        rank=fit.info.rank,
+        condition=fit.info.condition,
+        rms_before=before[0],  # type: ignore[arg-type]
+        max_before=before[1],  # type: ignore[arg-type]
+        rms_before_total=before[2],
+        max_before_total=before[3],
+        rms_after=after[0],  # type: ignore[arg-type]
+        max_after=after[1],  # type: ignore[arg-type]
+        rms_after_total=after[2],
+        max_after_total=after[3],
+    )
+    return DistortionModel(basis, deg, (lo, hi), fit.coefficients, knots, stats)
+
+
+def _n_knots3(n_knots: Any) -> tuple[int, int, int]:
+    if isinstance(n_knots, (tuple, list)):
+        if len(n_knots) != 3:
+            raise ValueError(f"n_knots must be an int or 3 ints, got {len(n_knots)} values")
+        return tuple(check_int(v, f"n_knots[{i}]", 0) for i, v in enumerate(n_knots))  # type: ignore[return-value]
+    v = check_int(n_knots, "n_knots", 0)
+    return (v, v, v)
+
+
+# --------------------------------------------------------------------------------------------
+# loading
+# --------------------------------------------------------------------------------------------
+
+
+def load_model(path: str | os.PathLike[str]) -> DistortionModel:
+    """Read a model written by :meth:`DistortionModel.save`, validating everything.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The model file.
+
+    Returns
+    -------
+    DistortionModel
+
+    Raises
+    ------
+    ModelFileError
+        The file is not a clinterp model (another npz, a text file), is truncated or corrupted,
+        was written by a newer format version, or its header and arrays are inconsistent;
+        ``reason`` says which.
+    FileNotFoundError
+        The file does not exist.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"model file {path} does not exist")
+
+    def fail(reason: str) -> ModelFileError:
+        return ModelFileError(path, reason)
+
+    try:
+        archive = np.load(path, allow_pickle=False)
+    except ValueError as exc:
+        if "pickle" in str(exc):
+            raise fail("not a clinterp model: not an npz archive (foreign or text file)") from None
+        raise fail(f"not a readable npz archive ({exc})") from None
+    except (zipfile.BadZipFile, OSError, EOFError) as exc:
+        raise fail(f"truncated or corrupted archive ({type(exc).__name__}: {exc})") from None
+    if not isinstance(archive, np.lib.npyio.NpzFile):
+        raise fail("not a clinterp model: a single .npy array, not an npz archive")
+    with archive:
+        names = sorted(archive.files)
+        if "header" not in names:
+            raise fail(f"not a clinterp model: no 'header' member (members: {names})")
+        unexpected = set(names) - {"header", "coefficients"}
+        if unexpected:
+            raise fail(f"unexpected members {sorted(unexpected)}")
+        arrays = {}
+        for name in names:
+            try:
+                arrays[name] = archive[name]
+            except (zipfile.BadZipFile, ValueError, OSError, EOFError, KeyError) as exc:
+                raise fail(f"member {name!r} is corrupted or truncated "
+                           f"({type(exc).__name__}: {exc})") from None
+    raw = arrays["header"]
+    if raw.dtype.kind != "U" or raw.ndim != 0:
+        raise fail(f"header must be a string, got an array of dtype {raw.dtype}, shape "
+                   f"{raw.shape}")
+    try:
+        header = json.loads(str(raw))
+    except json.JSONDecodeError as exc:
+        raise fail(f"header is not valid JSON ({exc})") from None
+    if not isinstance(header, dict):
+        raise fail("header is not a JSON object")
+    if header.get("format") != FORMAT_NAME:
+        raise fail(f"not a clinterp distortion model (format {header.get('format')!r}, "
+                   f"expected {FORMAT_NAME!r})")
+    version = header.get("format_version")
+    if not isinstance(version, int) or isinstance(version, bool) or version < 1:
+        raise fail(f"invalid format_version {version!r}")
+    if version > FORMAT_VERSION:
+        raise fail(f"format version {version} is newer than this clinterp supports "
+                   f"({FORMAT_VERSION}); upgrade clinterp (file written by clinterp "
+                   f"{header.get('clinterp_version')!r})")
+    required = ["basis", "degree", "box", "knots", "coefficient_shape", "coefficient_dtype",
+                "coefficients_sha256", "stats", "clinterp_version"]
+    missing = [k for k in required if k not in header]
+    if missing:
+        raise fail(f"header lacks {missing}")
+    if "coefficients" not in arrays:
+        raise fail("no 'coefficients' member")
+    coef = arrays["coefficients"]
+    shape = header["coefficient_shape"]
+    if list(coef.shape) != shape:
+        raise fail(f"coefficients have shape {coef.shape}, header says {shape}")
+    if coef.dtype != np.float64 or header["coefficient_dtype"] != "float64":
+        raise fail(f"coefficients must be float64, got {coef.dtype} "
+                   f"(header: {header['coefficient_dtype']!r})")
+    if _sha(coef) != header["coefficients_sha256"]:
+        raise fail("coefficients do not match their checksum (corrupted)")
+    box = header["box"]
+    if not isinstance(box, dict) or set(box) != {"lo", "hi"}:
+        raise fail(f"box must be an object with lo and hi, got {box!r}")
+    try:
+        stats = None if header["stats"] is None else FitStats.from_dict(header["stats"])
+        knots = header["knots"]
+        if knots is not None and not (isinstance(knots, list) and len(knots) == 3):
+            raise ValueError(f"knots must be null or a list of 3 knot vectors, got {knots!r}")
+        model = DistortionModel(
+            header["basis"], _json_degree(header["degree"]), (box["lo"], box["hi"]), coef,
+            knots=None if knots is None else tuple(knots), stats=stats,
+        )
+    except (ValueError, TypeError) as exc:
+        raise fail(f"inconsistent or invalid contents: {exc}") from None
+    return model
+
+
+def _json_degree(d: Any) -> tuple[int, int, int]:
+    if not (isinstance(d, list) and len(d) == 3
+            and all(isinstance(v, int) and not isinstance(v, bool) for v in d)):
+        raise ValueError(f"degree must be a list of 3 ints, got {d!r}")
+    return (d[0], d[1], d[2])
