@@ -1,0 +1,341 @@
+"""N-linear interpolation on rectilinear grids: :class:`GridInterpolator` (owns kernels/grid.cl).
+
+:class:`GridInterpolator` behaves like
+``scipy.interpolate.RegularGridInterpolator(method="linear")``, with an ``outside=`` rule
+instead of ``bounds_error``/``fill_value``:
+
+================  =====================================================================
+``outside``       scipy equivalent
+================  =====================================================================
+``"raise"``       ``bounds_error=True`` (the default, as in scipy)
+``"nan"``         ``bounds_error=False, fill_value=np.nan``
+``"extrapolate"`` ``bounds_error=False, fill_value=None``
+``"clamp"``       evaluate at the point clipped to the grid box
+================  =====================================================================
+
+The kernel twin of :func:`clinterp.reference.linear.grid_interpolate` is
+:func:`grid_interpolate_cl` (same signature plus ``device=, chunk=, stats=``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from . import engine
+from ._validate import check_backend, check_int, check_outside, result_dtype
+from .reference.linear import (
+    _check_points,
+    check_grid,
+    grid_interpolate,
+    outside_mask,
+    raise_outside,
+)
+
+__all__ = ["GridInterpolator", "grid_interpolate_cl"]
+
+#: an axis counts as uniform (cell found arithmetically) when no node is further than this fraction
+#: of the mean spacing from its uniform position; the exact correction step makes the result
+#: independent of this choice
+UNIFORM_RTOL = 0.01
+
+_INT_MAX = 2**31 - 1
+
+
+@dataclass(frozen=True)
+class _PreparedGrid:
+    """Device-ready tables of one grid in one dtype."""
+
+    dtype: np.dtype
+    axes: list[np.ndarray]
+    values: np.ndarray  # (L_0, ..., L_{N-1}, V) flattened to 1-D
+    value_shape: tuple[int, ...]
+    nodes: np.ndarray  # concatenated axes
+    rh: np.ndarray  # concatenated reciprocal widths
+    meta: np.ndarray  # int32 (N, 5)
+    unif: np.ndarray  # (N, 2)
+
+    @property
+    def ndim(self) -> int:
+        return len(self.axes)
+
+    @property
+    def vsize(self) -> int:
+        return int(np.prod(self.value_shape, dtype=np.int64))
+
+
+def _prepare(
+    axes: list[np.ndarray], values: np.ndarray, search: str = "auto"
+) -> _PreparedGrid:
+    """Build the kernel tables for validated ``axes``/``values`` (all in one dtype)."""
+    dt = values.dtype
+    n = len(axes)
+    if not 1 <= n <= 4:
+        raise ValueError(f"the opencl backend supports grids of 1 to 4 dimensions, got {n}")
+    if values.size > _INT_MAX:
+        raise ValueError(
+            f"values has {values.size} elements; the opencl backend indexes at most 2**31-1"
+        )
+    lens = [a.size for a in axes]
+    vshape = values.shape[n:]
+    vsize = int(np.prod(vshape, dtype=np.int64))
+    meta = np.zeros((n, 5), dtype=np.int32)
+    unif = np.zeros((n, 2), dtype=dt)
+    rh = []
+    noff = coff = 0
+    for k, a in enumerate(axes):
+        a64 = a.astype(np.float64)
+        stride = vsize * int(np.prod(lens[k + 1 :], dtype=np.int64))
+        h = (a64[-1] - a64[0]) / (a.size - 1)
+        dev = np.abs(a64 - (a64[0] + h * np.arange(a.size))).max()
+        uniform = search == "auto" and dev <= UNIFORM_RTOL * h
+        meta[k] = (noff, coff, a.size, stride, int(uniform))
+        unif[k] = (a64[0], 1.0 / h)
+        rh.append((1.0 / np.diff(a64)).astype(dt))
+        noff += a.size
+        coff += a.size - 1
+    return _PreparedGrid(
+        dtype=dt,
+        axes=axes,
+        values=np.ascontiguousarray(values).reshape(-1),
+        value_shape=tuple(vshape),
+        nodes=np.concatenate(axes).astype(dt),
+        rh=np.concatenate(rh),
+        meta=meta,
+        unif=unif,
+    )
+
+
+def _run(
+    prep: _PreparedGrid,
+    xf: np.ndarray,
+    outside: str,
+    *,
+    device: Any = None,
+    chunk: int | None = None,
+    stats: dict | None = None,
+) -> np.ndarray:
+    """Evaluate validated flat points ``xf`` (m, N) on the device; returns (m, V)."""
+    rt = engine.get_runtime(device)
+    prog = rt.program("grid", prep.dtype, {"N": prep.ndim, "V": prep.vsize})
+    code = engine.OUTSIDE_CODES["extrapolate" if outside == "raise" else outside]
+    # keep the kernel's int indices (gid * V, gid * N) in range
+    cap = _INT_MAX // max(prep.ndim, prep.vsize, 1)
+    if chunk is None:
+        chunk = min(engine.default_chunk(rt, xf.itemsize * (prep.ndim + prep.vsize)), cap)
+    else:
+        chunk = min(check_int(chunk, "chunk", 1), cap)
+    (out,) = engine.launch(
+        rt,
+        prog,
+        "grid_eval",
+        n=xf.shape[0],
+        inputs=[xf],
+        outputs=[((prep.vsize,), prep.dtype)],
+        consts=[prep.nodes, prep.rh, prep.values, prep.meta, prep.unif],
+        scalars=[np.int32(code)],
+        chunk=chunk,
+        stats=stats,
+    )
+    return out
+
+
+def grid_interpolate_cl(
+    axes: Sequence[ArrayLike],
+    values: ArrayLike,
+    x: ArrayLike,
+    outside: str = "raise",
+    *,
+    device: Any = None,
+    chunk: int | None = None,
+    stats: dict | None = None,
+) -> np.ndarray:
+    """OpenCL twin of :func:`clinterp.reference.linear.grid_interpolate`.
+
+    Parameters
+    ----------
+    axes, values, x, outside
+        As in :func:`clinterp.reference.linear.grid_interpolate` (grids of 1 to 4 dimensions).
+    device : optional
+        Anything :func:`clinterp.engine.get_runtime` accepts.
+    chunk : int, optional
+        Points per kernel launch (results do not depend on it).
+    stats : dict, optional
+        Filled by :func:`clinterp.engine.launch` (``kernel_s``, ``chunks``, ``chunk``).
+
+    Returns
+    -------
+    ndarray, shape x.shape[:-1] + value_shape
+    """
+    check_outside(outside)
+    if chunk is not None:
+        check_int(chunk, "chunk", 1)
+    dt = result_dtype(x, values)
+    ax, v = check_grid(axes, values, dt)
+    x = _check_points(x, len(ax), dt)
+    prep = _prepare(ax, v)
+    return _evaluate(prep, x, outside, device=device, chunk=chunk, stats=stats)[0]
+
+
+def _evaluate(
+    prep: _PreparedGrid,
+    x: np.ndarray,
+    outside: str,
+    *,
+    device: Any = None,
+    chunk: int | None = None,
+    stats: dict | None = None,
+) -> tuple[np.ndarray, int]:
+    n = prep.ndim
+    xf = x.reshape(-1, n)
+    mask = outside_mask(prep.axes, xf)
+    if outside == "raise" and mask.any():
+        raise_outside(mask)
+    out = _run(prep, xf, outside, device=device, chunk=chunk, stats=stats)
+    return out.reshape(x.shape[:-1] + prep.value_shape), int(np.count_nonzero(mask))
+
+
+class GridInterpolator:
+    """N-linear interpolator on a rectilinear grid (like scipy's ``RegularGridInterpolator``).
+
+    Parameters
+    ----------
+    axes : sequence of N array_like
+        Strictly increasing node coordinates per dimension, any lengths >= 2 (N = 1..4 for the
+        opencl backend, any N for numpy).
+    values : array_like, shape (len(axes[0]), ..., len(axes[N-1]), *value_shape)
+        Node values (any trailing value shape).
+    outside : {"raise", "extrapolate", "clamp", "nan"}
+        Default rule for points outside the grid box (see the module docstring).
+    backend : {"opencl", "numpy"}
+        Default implementation: the kernels or the numpy reference.
+    device : optional
+        Default OpenCL device (anything :func:`clinterp.engine.get_runtime` accepts).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from clinterp import GridInterpolator
+    >>> ax = [np.linspace(0, 1, 5), np.array([0.0, 0.5, 2.0])]
+    >>> f = GridInterpolator(ax, ax[0][:, None] + 10 * ax[1][None, :], backend="numpy")
+    >>> float(f([0.3, 1.0]))
+    10.3
+    """
+
+    def __init__(
+        self,
+        axes: Sequence[ArrayLike],
+        values: ArrayLike,
+        *,
+        outside: str = "raise",
+        backend: str = "opencl",
+        device: Any = None,
+    ) -> None:
+        self.outside = check_outside(outside)
+        self.backend = check_backend(backend)
+        self.device = device
+        # float64 axes (validated), values in their own dtype; per-dtype copies made on demand
+        dt = result_dtype(values)
+        ax64, _ = check_grid(axes, values, np.float64)
+        ax, vals = check_grid(ax64, values, dt)
+        if self.backend == "opencl" and not 1 <= len(ax) <= 4:
+            raise ValueError(
+                f"the opencl backend supports grids of 1 to 4 dimensions, got {len(ax)}"
+            )
+        self._axes64 = ax64
+        self.values = vals
+        self._prepared: dict[np.dtype, _PreparedGrid] = {}
+
+    @property
+    def grid(self) -> tuple[np.ndarray, ...]:
+        """The node coordinates per axis (float64)."""
+        return tuple(self._axes64)
+
+    @property
+    def ndim(self) -> int:
+        """Number of grid dimensions N."""
+        return len(self._axes64)
+
+    @property
+    def value_shape(self) -> tuple[int, ...]:
+        """Trailing shape of the values at one node."""
+        return self.values.shape[self.ndim :]
+
+    def __repr__(self) -> str:
+        shape = tuple(a.size for a in self._axes64)
+        return (
+            f"GridInterpolator(grid {shape}, value_shape {self.value_shape}, "
+            f"outside={self.outside!r}, backend={self.backend!r})"
+        )
+
+    def _prep(self, dt: np.dtype) -> _PreparedGrid:
+        prep = self._prepared.get(dt)
+        if prep is None:
+            ax, v = check_grid(self._axes64, self.values, dt)
+            prep = _prepare(ax, v)
+            self._prepared[dt] = prep
+        return prep
+
+    def __call__(
+        self,
+        x: ArrayLike,
+        *,
+        outside: str | None = None,
+        return_outside: bool = False,
+        backend: str | None = None,
+        device: Any = None,
+        chunk: int | None = None,
+    ) -> np.ndarray | tuple[np.ndarray, int]:
+        """Interpolate at points ``x``.
+
+        Parameters
+        ----------
+        x : array_like, shape (..., N)
+            Points (a single point of shape (N,) is accepted).
+        outside : {"raise", "extrapolate", "clamp", "nan"}, optional
+            Overrides the constructor's rule.
+        return_outside : bool
+            Also return the number of points outside the grid box.
+        backend : {"opencl", "numpy"}, optional
+            Overrides the constructor's backend.
+        device : optional
+            Overrides the constructor's device.
+        chunk : int, optional
+            Points per kernel launch (opencl; results do not depend on it).
+
+        Returns
+        -------
+        values : ndarray, shape x.shape[:-1] + value_shape
+            In ``result_dtype(x, values)``.
+        n_outside : int
+            Only with ``return_outside=True``.
+
+        Raises
+        ------
+        OutsideDomainError
+            ``outside="raise"`` and some points are outside the grid (before any work).
+        """
+        rule = check_outside(outside if outside is not None else self.outside)
+        be = check_backend(backend if backend is not None else self.backend)
+        dev = device if device is not None else self.device
+        if not isinstance(return_outside, (bool, np.bool_)):
+            raise TypeError(f"return_outside must be a bool, got {return_outside!r}")
+        if chunk is not None:
+            check_int(chunk, "chunk", 1)
+        dt = result_dtype(x, self.values)
+        xa = _check_points(x, self.ndim, dt)
+        if be == "numpy":
+            ax, v = check_grid(self._axes64, self.values, dt)
+            res = grid_interpolate(ax, v, xa, rule)
+            count = int(np.count_nonzero(outside_mask(ax, xa.reshape(-1, self.ndim))))
+        else:
+            if not 1 <= self.ndim <= 4:
+                raise ValueError(
+                    f"the opencl backend supports grids of 1 to 4 dimensions, got {self.ndim}"
+                )
+            res, count = _evaluate(self._prep(dt), xa, rule, device=dev, chunk=chunk)
+        return (res, count) if return_outside else res
