@@ -25,6 +25,10 @@ from .reference.bspline import (
 __all__ = ["MAX_DEGREE", "BSpline", "bspline_evaluate_cl", "farin_to_standard_knots"]
 
 
+#: points per work-item (vector lanes) on CPU devices, by itemsize: one AVX-512 register
+_PPI = {4: 16, 8: 8}
+
+
 def _check_extrapolate(extrapolate: Any) -> bool:
     if extrapolate == "periodic":
         raise ValueError("extrapolate='periodic' is not supported; use True or False")
@@ -132,7 +136,8 @@ def bspline_evaluate_cl(
         )
     first, last = rng
     cr = np.ascontiguousarray(cd.reshape(cd.shape[0], dim), dtype=dt)
-    prog = rt.program("bspline", dt, {"K": kd, "DIM": dim})
+    ppi = _PPI[dt.itemsize] if rt.is_cpu else 1
+    prog = rt.program("bspline", dt, {"K": kd, "DIM": dim, "PPI": ppi})
     (out,) = engine.launch(
         rt,
         prog,
@@ -149,6 +154,7 @@ def bspline_evaluate_cl(
             dt.type(hi),
         ],
         chunk=chunk,
+        points_per_item=ppi,
         stats=stats,
     )
     if not extrapolate and dt != np.float64:

@@ -38,21 +38,18 @@ inline int bsp_interval(global const real_t *t, const int first, const int m, co
     return first + cnt;
 }
 
-kernel void bspline_eval(const int n,
-                         global const real_t *x,
-                         global real_t *out,
-                         global const real_t *t,
-                         global const real_t *c,
-                         const int first,
-                         const int m,
-                         const int extrap,
-                         const real_t lo,
-                         const real_t hi)
+/* one point, scalar: the reference path of the kernel (also the tail of a vector item) */
+inline void bsp_point(const int gid,
+                      global const real_t *x,
+                      global real_t *out,
+                      global const real_t *t,
+                      global const real_t *c,
+                      const int first,
+                      const int m,
+                      const int extrap,
+                      const real_t lo,
+                      const real_t hi)
 {
-    const int gid = get_global_id(0);
-    if (gid >= n) {
-        return;
-    }
     const real_t xv = x[gid];
     const int i = bsp_interval(t, first, m, xv);
     global real_t *o = out + (size_t)gid * DIM;
@@ -99,3 +96,149 @@ kernel void bspline_eval(const int n,
     }
 #endif
 }
+
+#ifndef PPI
+#define PPI 1
+#endif
+
+#if PPI == 1
+kernel void bspline_eval(const int n,
+                         global const real_t *x,
+                         global real_t *out,
+                         global const real_t *t,
+                         global const real_t *c,
+                         const int first,
+                         const int m,
+                         const int extrap,
+                         const real_t lo,
+                         const real_t hi)
+{
+    const int gid = get_global_id(0);
+    if (gid >= n) {
+        return;
+    }
+    bsp_point(gid, x, out, t, c, first, m, extrap, lo, hi);
+}
+#else
+/* PPI points per work-item in the lanes of explicit vectors (PoCL does not vectorise the
+   data-dependent gathers of the scalar path across work-items). */
+#define CAT_(a, b) a##b
+#define CAT(a, b) CAT_(a, b)
+#if REAL_IS_DOUBLE
+#define RV CAT(double, PPI)
+#define MASKI(v) CAT(convert_int, PPI)(v)
+#else
+#define RV CAT(float, PPI)
+#define MASKI(v) (v)
+#endif
+#define IV CAT(int, PPI)
+#define VLOADR CAT(vload, PPI)
+#if PPI == 4
+#define GATHER(p, iv) ((RV)(GATHER4_(p, iv)))
+#elif PPI == 8
+#define GATHER(p, iv) ((RV)(GATHER8_(p, iv)))
+#elif PPI == 16
+#define GATHER(p, iv) ((RV)(GATHER16_(p, iv)))
+#else
+#error "PPI must be 1, 4, 8 or 16"
+#endif
+
+#define GATHER4_(p, iv) (p)[(iv).s0], (p)[(iv).s1], (p)[(iv).s2], (p)[(iv).s3]
+#define GATHER8_(p, iv) (p)[(iv).s0], (p)[(iv).s1], (p)[(iv).s2], (p)[(iv).s3], (p)[(iv).s4], (p)[(iv).s5], (p)[(iv).s6], (p)[(iv).s7]
+#define GATHER16_(p, iv) (p)[(iv).s0], (p)[(iv).s1], (p)[(iv).s2], (p)[(iv).s3], (p)[(iv).s4], (p)[(iv).s5], (p)[(iv).s6], (p)[(iv).s7], (p)[(iv).s8], (p)[(iv).s9], (p)[(iv).sa], (p)[(iv).sb], (p)[(iv).sc], (p)[(iv).sd], (p)[(iv).se], (p)[(iv).sf]
+#if PPI == 4
+#define SCATTER_(o, v, dd) do { (o)[0*DIM + (dd)] = (v).s0; (o)[1*DIM + (dd)] = (v).s1; (o)[2*DIM + (dd)] = (v).s2; (o)[3*DIM + (dd)] = (v).s3; } while (0)
+#elif PPI == 8
+#define SCATTER_(o, v, dd) do { (o)[0*DIM + (dd)] = (v).s0; (o)[1*DIM + (dd)] = (v).s1; (o)[2*DIM + (dd)] = (v).s2; (o)[3*DIM + (dd)] = (v).s3; (o)[4*DIM + (dd)] = (v).s4; (o)[5*DIM + (dd)] = (v).s5; (o)[6*DIM + (dd)] = (v).s6; (o)[7*DIM + (dd)] = (v).s7; } while (0)
+#elif PPI == 16
+#define SCATTER_(o, v, dd) do { (o)[0*DIM + (dd)] = (v).s0; (o)[1*DIM + (dd)] = (v).s1; (o)[2*DIM + (dd)] = (v).s2; (o)[3*DIM + (dd)] = (v).s3; (o)[4*DIM + (dd)] = (v).s4; (o)[5*DIM + (dd)] = (v).s5; (o)[6*DIM + (dd)] = (v).s6; (o)[7*DIM + (dd)] = (v).s7; (o)[8*DIM + (dd)] = (v).s8; (o)[9*DIM + (dd)] = (v).s9; (o)[10*DIM + (dd)] = (v).sa; (o)[11*DIM + (dd)] = (v).sb; (o)[12*DIM + (dd)] = (v).sc; (o)[13*DIM + (dd)] = (v).sd; (o)[14*DIM + (dd)] = (v).se; (o)[15*DIM + (dd)] = (v).sf; } while (0)
+#endif
+
+kernel void bspline_eval(const int n,
+                         global const real_t *x,
+                         global real_t *out,
+                         global const real_t *t,
+                         global const real_t *c,
+                         const int first,
+                         const int m,
+                         const int extrap,
+                         const real_t lo,
+                         const real_t hi)
+{
+    const int p0 = get_global_id(0) * PPI;
+    if (p0 >= n) {
+        return;
+    }
+    if (p0 + PPI > n) { /* partial last item: scalar */
+        for (int p = p0; p < n; ++p) {
+            bsp_point(p, x, out, t, c, first, m, extrap, lo, hi);
+        }
+        return;
+    }
+    const RV xv = VLOADR(0, x + p0);
+    /* branchless bisection, uniform trip count */
+    IV base = (IV)(first + 1);
+    int len = m;
+    while (len > 1) {
+        const int h = len >> 1;
+        const IV cand = base + h;
+        const RV tv = GATHER(t, cand);
+        base = select(base, cand, MASKI(tv <= xv));
+        len -= h;
+    }
+    IV cnt = base - (first + 1);
+    if (m > 0) {
+        const RV tv = GATHER(t, base);
+        cnt -= MASKI(tv <= xv); /* true is -1 in vector comparisons */
+    }
+    const IV i = (IV)first + cnt;
+    const IV ci = (i - K) * DIM;
+    RV res[DIM];
+#if K > 0
+    RV tk[2 * K];
+    for (int q = 0; q < 2 * K; ++q) {
+        const IV ti = i + (1 - K + q);
+        tk[q] = GATHER(t, ti);
+    }
+    RV alpha[NALPHA];
+    {
+        int q = 0;
+        for (int r = 1; r <= K; ++r) {
+            for (int j = K; j >= r; --j) {
+                const RV tl = tk[j - 1];
+                alpha[q++] = (xv - tl) / (tk[j + K - r] - tl);
+            }
+        }
+    }
+    for (int dd = 0; dd < DIM; ++dd) {
+        RV d[K + 1];
+        for (int j = 0; j <= K; ++j) {
+            const IV cj = ci + (j * DIM + dd);
+            d[j] = GATHER(c, cj);
+        }
+        int q = 0;
+        for (int r = 1; r <= K; ++r) {
+            for (int j = K; j >= r; --j) {
+                d[j] = d[j - 1] + alpha[q++] * (d[j] - d[j - 1]);
+            }
+        }
+        res[dd] = d[K];
+    }
+#else
+    for (int dd = 0; dd < DIM; ++dd) {
+        const IV cj = ci + dd;
+        res[dd] = GATHER(c, cj);
+    }
+#endif
+    if (!extrap) {
+        const RV nanv = (RV)(REAL_NAN);
+        for (int dd = 0; dd < DIM; ++dd) {
+            res[dd] = select(res[dd], nanv, (xv < lo) | (xv > hi));
+        }
+    }
+    global real_t *o = out + (size_t)p0 * DIM;
+    for (int dd = 0; dd < DIM; ++dd) {
+        SCATTER_(o, res[dd], dd);
+    }
+}
+#endif
