@@ -31,6 +31,17 @@ def _lanes(dtype: np.dtype, degree: int) -> int:
     return wide
 
 
+def _slot_table(d: np.ndarray, vw: int) -> np.ndarray:
+    """Control points in the kernel's output-slot order: ``t[k, j, i] = d[j, (k*vw + i) % dim]``.
+
+    A work-item computes ``vw`` points as ``dim`` vectors of ``vw`` lanes, lane ``i`` of vector
+    ``k`` being component ``(k*vw + i) % dim`` of point ``(k*vw + i) // dim`` (see bezier.cl).
+    """
+    dim = d.shape[1]
+    comp = (np.arange(dim)[:, None] * vw + np.arange(vw)[None, :]) % dim  # (dim, vw)
+    return np.ascontiguousarray(d[:, comp].transpose(1, 0, 2))  # (dim, N+1, vw)
+
+
 def bezier_evaluate_cl(
     c: ArrayLike,
     x: ArrayLike,
@@ -93,7 +104,7 @@ def bezier_evaluate_cl(
         n=x.size,
         inputs=[x.astype(dt, copy=False).reshape(-1)],
         outputs=[((dim,), dt)],
-        consts=[np.ascontiguousarray(d.astype(dt).reshape(-1))],
+        consts=[_slot_table(d.astype(dt).reshape(degree + 1, dim), vw)],
         chunk=chunk,
         points_per_item=vw,
         stats=stats,

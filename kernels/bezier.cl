@@ -4,15 +4,22 @@
  *   N    degree of the polynomial that is evaluated (for derivatives: the hodograph's degree;
  *        the host forms the hodograph control points)
  *   DIM  number of scalar values per control point (the flattened value shape), >= 1
- *   VW   points per work-item, evaluated together in the lanes of one vector: 1, 2, 4, 8 or 16
+ *   VW   points per work-item: 1, 2, 4, 8 or 16 (a vector width)
  *
- * Inputs:  x   (n,)        parameter values
- * Outputs: out (n, DIM)    P(x), row-major
- * Consts:  c   (N+1, DIM)  control points, row-major
+ * Inputs:  x   (n,)             parameter values
+ * Outputs: out (n, DIM)         P(x), row-major
+ * Consts:  ct  (DIM, N+1, VW)   control points laid out in "output-slot" order:
+ *                               ct[k, j, i] = c[j, (k*VW + i) % DIM]
+ *
+ * Layout. A work-item owns VW consecutive points, i.e. VW*DIM consecutive output values, which
+ * it computes as DIM vectors of VW lanes: lane i of vector k is output slot s = k*VW + i, i.e.
+ * component s % DIM of point s / DIM. Each lane runs de Casteljau on its own component, so no
+ * lane is wasted for any DIM, and the results are written with plain contiguous vector stores
+ * (no interleaving of per-component vectors, which was the bottleneck for DIM = 3).
  *
  * Each level of the triangle is  b_j <- u*b_j + v*b_{j+1}  with u = 1 - v, written as a*b + c
- * so that PoCL contracts it to a hardware FMA (the fma() builtin is far slower there). With N and
- * DIM known at compile time the loops unroll and the triangle lives in registers.
+ * so that PoCL contracts it to a hardware FMA (the fma() builtin is far slower there). With N,
+ * DIM and VW known at compile time the loops unroll and the triangle lives in registers.
  */
 
 #define CAT_(a, b) a##b
@@ -22,7 +29,6 @@
 typedef real_t vec_t;
 #define VLOAD(p) (*(p))
 #define VSTORE(val, p) (*(p) = (val))
-#define LANE(vec, l) (vec)
 #else
 #if REAL_IS_DOUBLE
 typedef CAT(double, VW) vec_t;
@@ -31,14 +37,35 @@ typedef CAT(float, VW) vec_t;
 #endif
 #define VLOAD(p) CAT(vload, VW)(0, (p))
 #define VSTORE(val, p) CAT(vstore, VW)((val), 0, (p))
+#if REAL_IS_DOUBLE
+typedef CAT(ulong, VW) uvec_t; /* shuffle() masks match the element size */
+typedef ulong uidx_t;
+#else
+typedef CAT(uint, VW) uvec_t;
+typedef uint uidx_t;
+#endif
+#if VW == 2
+#define IOTA ((uvec_t)(0, 1))
+#elif VW == 4
+#define IOTA ((uvec_t)(0, 1, 2, 3))
+#elif VW == 8
+#define IOTA ((uvec_t)(0, 1, 2, 3, 4, 5, 6, 7))
+#else
+#define IOTA ((uvec_t)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15))
+#endif
 #endif
 
-/* Write lane l of every value of the point block: out[(i0 + l) * DIM + d] = r[d][l]. */
+/* Full unrolling over the value components only while the code stays small. */
+#if DIM <= 8
+#define UNROLL_DIM _Pragma("unroll")
+#else
+#define UNROLL_DIM _Pragma("unroll 1")
+#endif
 
 kernel void bezier_eval(const int n,
                         global const real_t *restrict x,
                         global real_t *restrict out,
-                        global const real_t *restrict c)
+                        global const real_t *restrict ct)
 {
     const long i0 = (long)get_global_id(0) * VW;
     if (i0 >= n) {
@@ -46,56 +73,54 @@ kernel void bezier_eval(const int n,
     }
     const int m = (i0 + VW <= n) ? VW : (int)(n - i0); /* valid points in this block */
 
-    vec_t v;
+    /* the block's parameters; in a tail block the unused lanes repeat the last valid point,
+     * and only valid slots are stored, so no out-of-range address is read or written */
+    vec_t xv;
     if (m == VW) {
-        v = VLOAD(x + i0);
+        xv = VLOAD(x + i0);
     } else {
-        /* tail block: repeat the last valid point in the unused lanes; only valid lanes are
-         * stored below, so no out-of-range address is ever read or written */
-        real_t tmp[VW];
+        real_t xs[VW];
+#pragma unroll
         for (int l = 0; l < VW; ++l) {
-            tmp[l] = x[i0 + (l < m ? l : m - 1)];
+            xs[l] = x[i0 + (l < m ? l : m - 1)];
         }
-        v = VLOAD(tmp);
+        xv = VLOAD(xs);
     }
-    const vec_t u = (real_t)1 - v;
 
     global real_t *o = out + i0 * DIM;
-#if DIM <= 4
-    /* small value dimension: finish every component, then write the block contiguously */
-    real_t res[DIM * VW];
+    UNROLL_DIM
+    for (int k = 0; k < DIM; ++k) {
+#if VW == 1
+        const vec_t v = xv;
+#else
+        /* lane i of vector k is component (k*VW + i) % DIM of point (k*VW + i) / DIM */
+        const uvec_t sel = ((uidx_t)(k * VW) + IOTA) / (uidx_t)DIM;
+        const vec_t v = shuffle(xv, sel);
 #endif
-    for (int d = 0; d < DIM; ++d) {
+        const vec_t u = (real_t)1 - v;
+        global const real_t *ck = ct + (long)k * (N + 1) * VW;
         vec_t b[N + 1];
+#pragma unroll
         for (int j = 0; j <= N; ++j) {
-            b[j] = (vec_t)(c[j * DIM + d]);
+            b[j] = VLOAD(ck + j * VW);
         }
-        for (int k = 1; k <= N; ++k) {
-            for (int j = 0; j <= N - k; ++j) {
+#pragma unroll
+        for (int r = 1; r <= N; ++r) {
+#pragma unroll
+            for (int j = 0; j <= N - r; ++j) {
                 b[j] = u * b[j] + v * b[j + 1];
             }
         }
-        real_t lane[VW];
-        VSTORE(b[0], lane);
-#if DIM <= 4
-        for (int l = 0; l < VW; ++l) {
-            res[l * DIM + d] = lane[l];
-        }
-#else
-        for (int l = 0; l < m; ++l) {
-            o[(long)l * DIM + d] = lane[l];
-        }
-#endif
-    }
-#if DIM <= 4
-    if (m == VW) {
-        for (int i = 0; i < DIM * VW; ++i) {
-            o[i] = res[i];
-        }
-    } else {
-        for (int i = 0; i < m * DIM; ++i) {
-            o[i] = res[i];
+        if (m == VW) {
+            VSTORE(b[0], o + k * VW);
+        } else {
+            real_t res[VW];
+            VSTORE(b[0], res);
+            for (int i = 0; i < VW; ++i) {
+                if (k * VW + i < m * DIM) {
+                    o[k * VW + i] = res[i];
+                }
+            }
         }
     }
-#endif
 }
