@@ -58,6 +58,8 @@ class _PreparedGrid:
     rh: np.ndarray  # concatenated reciprocal widths
     meta: np.ndarray  # int32 (N, 5)
     unif: np.ndarray  # (N, 2)
+    uni_mask: int  # bit k: axis k uniform
+    bsteps: int  # binary-search steps for the largest non-uniform axis
 
     @property
     def ndim(self) -> int:
@@ -87,6 +89,7 @@ def _prepare(
     unif = np.zeros((n, 2), dtype=dt)
     rh = []
     noff = coff = 0
+    mask = bsteps = 0
     for k, a in enumerate(axes):
         a64 = a.astype(np.float64)
         stride = vsize * int(np.prod(lens[k + 1 :], dtype=np.int64))
@@ -94,6 +97,10 @@ def _prepare(
         dev = np.abs(a64 - (a64[0] + h * np.arange(a.size))).max()
         uniform = search == "auto" and dev <= UNIFORM_RTOL * h
         meta[k] = (noff, coff, a.size, stride, int(uniform))
+        if uniform:
+            mask |= 1 << k
+        else:
+            bsteps = max(bsteps, int(a.size - 2).bit_length())  # ceil(log2(cells))
         unif[k] = (a64[0], 1.0 / h)
         rh.append((1.0 / np.diff(a64)).astype(dt))
         noff += a.size
@@ -107,6 +114,8 @@ def _prepare(
         rh=np.concatenate(rh),
         meta=meta,
         unif=unif,
+        uni_mask=mask,
+        bsteps=bsteps,
     )
 
 
@@ -121,8 +130,10 @@ def _run(
 ) -> np.ndarray:
     """Evaluate validated flat points ``xf`` (m, N) on the device; returns (m, V)."""
     rt = engine.get_runtime(device)
-    prog = rt.program("grid", prep.dtype, {"N": prep.ndim, "V": prep.vsize})
     code = engine.OUTSIDE_CODES["extrapolate" if outside == "raise" else outside]
+    defines = {"N": prep.ndim, "V": prep.vsize, "UNI": prep.uni_mask, "OUTSIDE": code,
+               "BSTEPS": prep.bsteps}
+    prog = rt.program("grid", prep.dtype, defines)
     # keep the kernel's int indices (gid * V, gid * N) in range
     cap = _INT_MAX // max(prep.ndim, prep.vsize, 1)
     if chunk is None:
@@ -137,7 +148,6 @@ def _run(
         inputs=[xf],
         outputs=[((prep.vsize,), prep.dtype)],
         consts=[prep.nodes, prep.rh, prep.values, prep.meta, prep.unif],
-        scalars=[np.int32(code)],
         chunk=chunk,
         stats=stats,
     )
