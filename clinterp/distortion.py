@@ -82,7 +82,8 @@ def _check_box(lo: np.ndarray, hi: np.ndarray, what: str = "box") -> None:
     if bad.any():
         i = int(np.argmax(bad))
         raise ValueError(
-            f"degenerate {what} on axis {i}: need lo < hi, got lo={lo[i]!r}, hi={hi[i]!r}"
+            f"degenerate {what} on axis {i}: need lo < hi, got lo={float(lo[i])}, "
+            f"hi={float(hi[i])}"
         )
 
 
@@ -501,7 +502,7 @@ def fit_distortion(
         if bad.any():
             i = int(np.argmax(bad))
             raise ValueError(
-                f"degenerate box: all measured points have {'xyz'[i]} = {lo[i]!r}; the "
+                f"degenerate box: all measured points have {'xyz'[i]} = {float(lo[i])}; the "
                 "bounding box is flat on that axis (give a box, or points spread in 3-D)"
             )
         pad = margin * (hi - lo)

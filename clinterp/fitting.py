@@ -150,7 +150,8 @@ def _box(
     if bad.any():
         i = int(np.argmax(bad))
         raise ValueError(
-            f"degenerate box on axis {i}: need lo < hi, got lo={blo[i]!r}, hi={bhi[i]!r}"
+            f"degenerate box on axis {i}: need lo < hi, got lo={float(blo[i])}, "
+            f"hi={float(bhi[i])}"
             + (" (all samples have the same coordinate there)" if lo is None and hi is None
                else "")
         )
@@ -376,7 +377,7 @@ def fit_polynomial_1d(
     elif basis == "bernstein":
         a = bernstein_basis(deg, (xx - blo[0]) / (bhi[0] - blo[0]))
     else:
-        (knots,) = _knots(t, (deg,), blo, bhi)
+        (knots,) = _knots(t if t is None or _is_count(t) else [t], (deg,), blo, bhi)
         a = bspline_basis(knots, deg, xx)
     if w is not None:
         a = a * w[:, None]
