@@ -19,6 +19,17 @@ EPS = {np.dtype(np.float32): float(np.finfo(np.float32).eps),
 #: growth(**params) per algorithm; each entry says where its bound comes from
 GROWTH: dict[str, Callable[..., float]] = {}
 
+# de Casteljau (reference and kernels/bezier.cl), degree N, u = fl(1 - x), b_j <- u b_j + x b_{j+1}
+# (one FMA or a product and a sum). The value is sum_k c_k * (product of N factors u or x along
+# each path of the triangle); each factor brings at most 3 roundings (u itself, the product, the
+# sum), so |error| <= gamma_{3N} sum_k |c_k| |B_k|(|u|, |x|) <= 3N (eps/2) max|c| (|x| + |1-x|)^N,
+# to first order, plus the final rounding of hodograph coefficients (eps/2 each). Scale: max|c| on
+# [0, 1] (times (|x| + |1-x|)^N outside).
+GROWTH["bezier"] = lambda degree: 1.5 * degree + 1.0
+# explicit sum over the basis (reference.bernstein_evaluate): each basis value is built with at
+# most 3N roundings as above, then the (N+1)-term dot product adds at most N: gamma_{4N}.
+GROWTH["bernstein_sum"] = lambda degree: 2.0 * degree + 1.0
+
 
 def bound(kind: str, dtype: object, scale: float, **params: float) -> float:
     """Absolute error bound for algorithm ``kind`` in ``dtype`` at magnitude ``scale``."""
