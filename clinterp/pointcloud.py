@@ -93,6 +93,8 @@ def file_format(path: str | os.PathLike, name: str = "path") -> str:
     ValueError
         For an extension that is not one of :data:`FORMATS`.
     """
+    if not isinstance(path, (str, os.PathLike)):
+        raise TypeError(f"{name} must be a path (str or os.PathLike), got {type(path).__name__}")
     ext = Path(path).suffix.lower()
     fmt = FORMATS.get(ext)
     if fmt is None:
@@ -117,7 +119,7 @@ def _optional(module: str, extra: str = "io") -> Any:
 
 def _float_dtype(*dts: np.dtype) -> np.dtype:
     """float32 when every coordinate is stored as float32, else float64."""
-    if all(np.dtype(d) == np.float32 for d in dts):
+    if all(np.dtype(d).kind == "f" and np.dtype(d).itemsize == 4 for d in dts):
         return np.dtype(np.float32)
     return np.dtype(np.float64)
 
@@ -752,6 +754,7 @@ class _LasWriter(_Writer):
 
     def write(self, chunk: Chunk, xyz: np.ndarray) -> None:
         laspy = _optional("laspy")
+        xyz = np.asarray(xyz, dtype=np.float64)
         if self.src_header is not None and chunk.raw is not None and hasattr(chunk.raw, "X"):
             pts = chunk.raw
             if self.w is None:
