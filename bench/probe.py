@@ -61,13 +61,38 @@ def _time_kernel(cl: Any, queue: Any, kernel: Any, gsize: int, repeat: int) -> f
     return statistics.median(times)
 
 
+def _expected_sum(gids: np.ndarray, iters: int, nacc: int, b: float, c: float,
+                  seed: float) -> np.ndarray:
+    """Host (float64) value of the peak kernel's stored sum for work-items ``gids``."""
+    a0 = seed + gids.astype(np.float64)
+    a1 = a0 + b
+    init = [a0, a1, a0 - b, a0 * b, a0 + c, a0 - c, a0 * c, a1 + c][:nacc]
+    # a_{i+1} = b a_i + c  =>  a_N = b^N (a_0 - c/(1-b)) + c/(1-b)
+    fix = c / (1.0 - b)
+    return sum(b**iters * (a - fix) + fix for a in init)
+
+
+def _check_peak(cl: Any, queue: Any, buf: Any, dtype: type, width: int, iters: int, nacc: int,
+                b: float, c: float, seed: float) -> None:
+    """Raise if the peak kernel's results are not what ``iters`` multiply-adds give."""
+    got = np.empty((16, width), dtype=dtype)
+    cl.enqueue_copy(queue, got, buf, is_blocking=True)
+    want = _expected_sum(np.arange(16), iters, nacc, b, c, seed)
+    rel = np.abs(got.astype(np.float64) - want[:, None]) / np.abs(want[:, None])
+    if not np.all(rel < 1e-3):
+        raise RuntimeError(
+            f"peak probe computed wrong values (max relative error {float(rel.max()):.2e}); "
+            "the GFLOP/s figure is void"
+        )
+
+
 def probe(
     device: Any = None,
     *,
     items: int = 1 << 14,
     iters: int = 512,
     nacc: int = 8,
-    copy_mib: int = 256,
+    copy_bytes: int = 256 << 20,
     repeat: int = 5,
 ) -> ProbeResult:
     """Measure the device's multiply-add peak and copy bandwidth.
@@ -77,13 +102,14 @@ def probe(
     device : None, int, str, pyopencl.Device, pyopencl.CommandQueue or Runtime
         As for the evaluators (:func:`clinterp.engine.get_runtime`).
     items : int
-        Work-items per peak launch.
+        Work-items per peak launch (at least 16; the first 16 results are checked).
     iters : int
         Multiply-adds per accumulator chain (compile-time ``ITER``).
     nacc : int
         Independent accumulator chains per work-item, 1..8 (hides FMA latency).
-    copy_mib : int
-        Size of the copied buffer in MiB (read once and written once per launch).
+    copy_bytes : int
+        Size of the copied buffer in bytes, at least 16 (read once and written once per
+        launch; rounded down to whole float4 elements).
     repeat : int
         Timed launches per figure (median taken).
 
@@ -95,12 +121,10 @@ def probe(
     from clinterp._validate import check_int
     from clinterp.engine import get_runtime
 
-    items = check_int(items, "items", 1)
+    items = check_int(items, "items", 16)
     iters = check_int(iters, "iters", 1)
-    nacc = check_int(nacc, "nacc", 1)
-    if nacc > 8:
-        raise ValueError(f"nacc must be in 1..8, got {nacc}")
-    copy_mib = check_int(copy_mib, "copy_mib", 1)
+    nacc = check_int(nacc, "nacc", 1, 8)
+    copy_bytes = check_int(copy_bytes, "copy_bytes", 16)
     repeat = check_int(repeat, "repeat", 1)
 
     import pyopencl as cl
@@ -120,6 +144,7 @@ def probe(
     c16 = np.full(16, 1e-3, dtype=np.float32).view(cl.cltypes.float16)[0]
     k32.set_args(np.int32(items), out32, b16, c16, np.float32(0.5))
     t32 = _time_kernel(cl, queue, k32, items, repeat)
+    _check_peak(cl, queue, out32, np.float32, 16, iters, nacc, 0.999, 1e-3, 0.5)
     peak32 = 2.0 * 16 * nacc * iters * items / t32 / 1e9
 
     peak64 = float("nan")
@@ -130,10 +155,11 @@ def probe(
         c8 = np.full(8, 1e-3, dtype=np.float64).view(cl.cltypes.double8)[0]
         k64.set_args(np.int32(items), out64, b8, c8, np.float64(0.5))
         t64 = _time_kernel(cl, queue, k64, items, repeat)
+        _check_peak(cl, queue, out64, np.float64, 8, iters, nacc, 0.999, 1e-3, 0.5)
         peak64 = 2.0 * 8 * nacc * iters * items / t64 / 1e9
 
     # copy bandwidth (float4 elements)
-    n4 = copy_mib * (1 << 20) // 16
+    n4 = copy_bytes // 16
     host = np.arange(4 * n4, dtype=np.float32)
     src = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=host)
     dst = cl.Buffer(ctx, mf.WRITE_ONLY, host.nbytes)

@@ -655,7 +655,8 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     p.add_argument("--cases", default="all", help="comma-separated: " + ",".join(CASES))
-    p.add_argument("--sizes", default="1e6,1e7", help="numbers of points, comma-separated")
+    p.add_argument("--sizes", default=None,
+                   help="numbers of points, comma-separated (default 1e6,1e7; --tiny: 300)")
     p.add_argument("--dtypes", default="float32,float64", help="float32 and/or float64")
     p.add_argument("--repeat", type=int, default=5, help="timed clinterp calls (median)")
     p.add_argument("--ref-repeat", type=int, default=None,
@@ -671,7 +672,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="seed of models and points")
     p.add_argument("--no-probe", action="store_true", help="skip the peak/bandwidth probe")
     p.add_argument("--tiny", action="store_true",
-                   help="every case at 300 points, 1 repeat, small probe (CI smoke run)")
+                   help="every case at 300 points (unless --sizes), 1 repeat, small probe "
+                   "(CI smoke run)")
     p.add_argument("--json", metavar="FILE", default=None,
                    help="write JSON lines: env, probe, one per result, targets")
     p.add_argument("--markdown", metavar="FILE", default=None,
@@ -704,7 +706,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     cases = _parse_list(args.cases, list(CASES), "cases", parser)
     dtypes = _parse_list(args.dtypes, ["float32", "float64"], "dtypes", parser)
-    sizes = [300] if args.tiny else _parse_sizes(args.sizes, parser)
+    if args.sizes is None:
+        sizes = [300] if args.tiny else [1_000_000, 10_000_000]
+    else:
+        sizes = _parse_sizes(args.sizes, parser)
     repeat = 1 if args.tiny else args.repeat
     ref_repeat = 1 if args.tiny else args.ref_repeat
     for name in ("repeat", "ref_repeat", "ref_chunk", "chunk"):
@@ -733,7 +738,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         from .probe import probe
 
         progress("probe: multiply-add peak and copy bandwidth ...")
-        kw = dict(items=256, iters=32, copy_mib=1, repeat=1) if args.tiny else {}
+        kw = dict(items=256, iters=32, copy_bytes=1 << 18, repeat=1) if args.tiny else {}
         probe_d = probe(rt, **kw).as_dict()
 
     rows: list[dict[str, Any]] = []
