@@ -29,6 +29,24 @@ GROWTH["bezier"] = lambda degree: 1.5 * degree + 1.0
 # explicit sum over the basis (reference.bernstein_evaluate): each basis value is built with at
 # most 3N roundings as above, then the (N+1)-term dot product adds at most N: gamma_{4N}.
 GROWTH["bernstein_sum"] = lambda degree: 2.0 * degree + 1.0
+# N-linear on a rectilinear grid (reference.linear.grid_interpolate and kernels/grid.cl), N axes.
+# Per axis t = (x - a_i) / (a_{i+1} - a_i) (kernel: (x - a_i) * rh_i, rh_i rounded once): <= 3
+# roundings, |dt| <= 3u|t|. Level k: v = fl(1 - t) A + t B. With T = max(|t| + |1-t|) (1 inside
+# the grid), |A|, |B| <= T^(k-1) M, M = max|values|: earlier errors propagate with weight
+# |1-t| + |t| <= T; dt costs |dt| |B - A| <= 6u T^k M; fl(1-t), the two products and the sum cost
+# <= (2 + 1 + 1) u T^k M. Local 10 u T^k M, summed over N levels: 10 N u T^N M = 5 N eps T^N M
+# (+ 1 slack for second-order terms). Scale: max|values|; T from the evaluated points.
+GROWTH["grid_linear"] = lambda ndim, T=1.0: (5.0 * ndim + 1.0) * T**ndim
+# Barycentric coordinates (kernels/barycentric.cl), n-simplex: lambda_r = sum_j W_rj q_j with
+# q = (fl(p - c), 1), W the float64 inverse of the centred system rounded once. W: u, q: u, the
+# (n+1)-term dot product: (n+1) u, each relative to S_r = sum_j |W_rj| |q_j|: (n+3) u S_r
+# = (n+3)/2 eps S_r (+ 1 slack). Scale: max_r S_r.
+GROWTH["barycentric_coords"] = lambda n: 0.5 * (n + 3) + 1.0
+# Barycentric interpolation sum_r lambda_r A_r: the coordinate errors (n+3) u S_r weighted by
+# |A_r|, plus the (n+1)-term dot product (n+1) u sum |lambda_r| |A_r| <= (n+1) u sum S_r |A_r|:
+# (2n+4) u sum_r S_r |A_r| = (n+2) eps (+ 1 slack). Scale: max over points and components of
+# sum_r S_r |A_r|.
+GROWTH["barycentric_interp"] = lambda n: n + 3.0
 
 
 def bound(kind: str, dtype: object, scale: float, **params: float) -> float:
