@@ -15,9 +15,10 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from . import engine
-from ._validate import as_real_array, check_backend, check_int, result_dtype
+from ._validate import as_real_array, check_backend, check_int
 from .reference import barycentric as ref
 from .reference.barycentric import _check_points, check_simplex, simplex_system
+from .reference.linear import real_dtype
 
 __all__ = [
     "MAX_KERNEL_DIM",
@@ -83,7 +84,7 @@ def barycentric_coordinates_cl(
     """
     if chunk is not None:
         check_int(chunk, "chunk", 1)
-    dt = result_dtype(vertices, points)
+    dt = real_dtype(vertices=vertices, points=points)
     v = check_simplex(vertices, dt)
     n = v.shape[1]
     _check_kernel_dim(n)
@@ -133,7 +134,7 @@ def barycentric_interpolate_cl(
     """
     if chunk is not None:
         check_int(chunk, "chunk", 1)
-    dt = result_dtype(vertices, values, points)
+    dt = real_dtype(vertices=vertices, values=values, points=points)
     v = check_simplex(vertices, dt)
     n = v.shape[1]
     _check_kernel_dim(n)

@@ -27,13 +27,14 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from . import engine
-from ._validate import check_backend, check_int, check_outside, result_dtype
+from ._validate import check_backend, check_int, check_outside
 from .reference.linear import (
     _check_points,
     check_grid,
     grid_interpolate,
     outside_mask,
     raise_outside,
+    real_dtype,
 )
 
 __all__ = ["GridInterpolator", "grid_interpolate_cl"]
@@ -184,7 +185,7 @@ def grid_interpolate_cl(
     check_outside(outside)
     if chunk is not None:
         check_int(chunk, "chunk", 1)
-    dt = result_dtype(x, values)
+    dt = real_dtype(x=x, values=values)
     ax, v = check_grid(axes, values, dt)
     x = _check_points(x, len(ax), dt)
     prep = _prepare(ax, v)
@@ -249,7 +250,7 @@ class GridInterpolator:
         self.backend = check_backend(backend)
         self.device = device
         # float64 axes (validated), values in their own dtype; per-dtype copies made on demand
-        dt = result_dtype(values)
+        dt = real_dtype(values=values)
         ax64, _ = check_grid(axes, values, np.float64)
         ax, vals = check_grid(ax64, values, dt)
         if self.backend == "opencl" and not 1 <= len(ax) <= 4:
@@ -336,7 +337,7 @@ class GridInterpolator:
             raise TypeError(f"return_outside must be a bool, got {return_outside!r}")
         if chunk is not None:
             check_int(chunk, "chunk", 1)
-        dt = result_dtype(x, self.values)
+        dt = real_dtype(x=x, values=self.values)
         xa = _check_points(x, self.ndim, dt)
         if be == "numpy":
             ax, v = check_grid(self._axes64, self.values, dt)

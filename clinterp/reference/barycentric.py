@@ -14,7 +14,8 @@ import numbers
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .._validate import as_real_array, result_dtype
+from .._validate import as_real_array
+from .linear import real_dtype
 
 __all__ = [
     "DEGENERACY_FACTOR",
@@ -50,7 +51,7 @@ def check_simplex(vertices: ArrayLike, dtype: np.dtype | None = None) -> np.ndar
     ndarray, shape (n+1, n)
         The vertices in ``dtype``.
     """
-    dt = np.dtype(dtype) if dtype is not None else result_dtype(vertices)
+    dt = np.dtype(dtype) if dtype is not None else real_dtype(vertices=vertices)
     v = as_real_array(vertices, "vertices", dtype=dt, ndim=2)
     n = v.shape[1]
     if n < 1 or v.shape[0] != n + 1:
@@ -111,7 +112,7 @@ def barycentric_coordinates(vertices: ArrayLike, points: ArrayLike) -> np.ndarra
     ndarray, shape (..., n+1)
         In ``result_dtype(vertices, points)`` (computed in float64, then rounded).
     """
-    dt = result_dtype(vertices, points)
+    dt = real_dtype(vertices=vertices, points=points)
     v = check_simplex(vertices, dt)
     n = v.shape[1]
     p = _check_points(points, n, dt)
@@ -140,7 +141,7 @@ def barycentric_interpolate(
     ndarray, shape points.shape[:-1] + S
         In ``result_dtype(vertices, values, points)``.
     """
-    dt = result_dtype(vertices, values, points)
+    dt = real_dtype(vertices=vertices, values=values, points=points)
     v = check_simplex(vertices, dt)
     n = v.shape[1]
     a = as_real_array(values, "values", dtype=dt, min_ndim=1)

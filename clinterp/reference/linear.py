@@ -32,7 +32,20 @@ __all__ = [
     "line_parameter",
     "nlinear_interpolate",
     "outside_mask",
+    "real_dtype",
 ]
+
+
+def real_dtype(**arrays: ArrayLike) -> np.dtype:
+    """``result_dtype`` of the named arguments, with a :class:`TypeError` naming a bad one."""
+    for name, a in arrays.items():
+        try:
+            dt = np.asarray(a).dtype if not isinstance(a, np.ndarray) else a.dtype
+        except (ValueError, TypeError) as exc:  # ragged nested sequences
+            raise ValueError(f"{name} must be an array of real numbers: {exc}") from None
+        if dt.kind not in "biuf":
+            raise TypeError(f"{name} must hold real numbers, got dtype {dt}")
+    return result_dtype(*arrays.values())
 
 
 def lerp(a: ArrayLike, b: ArrayLike, lam: ArrayLike) -> np.ndarray:
@@ -51,7 +64,7 @@ def lerp(a: ArrayLike, b: ArrayLike, lam: ArrayLike) -> np.ndarray:
     ndarray
         ``(1 - lam) * a + lam * b`` in the promoted floating dtype. Exact at ``lam`` = 0 and 1.
     """
-    dt = result_dtype(a, b, lam)
+    dt = real_dtype(a=a, b=b, lam=lam)
     a = as_real_array(a, "a", dtype=dt, finite=False)
     b = as_real_array(b, "b", dtype=dt, finite=False)
     lam = as_real_array(lam, "lam", dtype=dt, finite=False)
@@ -82,7 +95,7 @@ def line_parameter(p1: ArrayLike, p2: ArrayLike, p3: ArrayLike) -> np.ndarray:
     ValueError
         If the last dimensions differ, an input is not finite, or a segment has zero length.
     """
-    dt = result_dtype(p1, p2, p3)
+    dt = real_dtype(p1=p1, p2=p2, p3=p3)
     p1 = as_real_array(p1, "p1", dtype=dt, min_ndim=1)
     p2 = as_real_array(p2, "p2", dtype=dt, min_ndim=1)
     p3 = as_real_array(p3, "p3", dtype=dt, min_ndim=1)
@@ -126,7 +139,7 @@ def bilinear(
     -------
     ndarray, shape P + S
     """
-    dt = result_dtype(u00, u10, u11, u01, lam, mu)
+    dt = real_dtype(u00=u00, u10=u10, u11=u11, u01=u01, lam=lam, mu=mu)
     corners = [as_real_array(u, nm, dtype=dt) for u, nm in
                zip((u00, u10, u11, u01), ("u00", "u10", "u11", "u01"))]
     shapes = {c.shape for c in corners}
@@ -162,7 +175,7 @@ def nlinear_interpolate(lams: ArrayLike, corners: ArrayLike) -> np.ndarray:
     -------
     ndarray, shape P + S
     """
-    dt = result_dtype(lams, corners)
+    dt = real_dtype(lams=lams, corners=corners)
     lams = as_real_array(lams, "lams", dtype=dt, min_ndim=1)
     corners = as_real_array(corners, "corners", dtype=dt, min_ndim=1)
     n = lams.shape[-1]
@@ -217,7 +230,7 @@ def check_grid(
     if len(axes) == 0:
         raise ValueError("axes must hold at least one axis, got 0")
     values = np.asarray(values) if not isinstance(values, np.ndarray) else values
-    dt = np.dtype(dtype) if dtype is not None else result_dtype(values)
+    dt = np.dtype(dtype) if dtype is not None else real_dtype(values=values)
     out = []
     for k, a in enumerate(axes):
         name = f"axes[{k}]"
@@ -309,7 +322,7 @@ def grid_interpolate(
         ``outside="raise"`` and some points are outside (``count``, ``first_index`` attributes).
     """
     check_outside(outside)
-    dt = result_dtype(x, values)
+    dt = real_dtype(x=x, values=values)
     ax, v = check_grid(axes, values, dt)
     n = len(ax)
     x = _check_points(x, n, dt)
