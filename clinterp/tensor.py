@@ -46,9 +46,6 @@ MAX_KERNEL_DEGREE = 20
 #: largest number of value components (prod of the value shape) the kernels accept
 MAX_KERNEL_VALUES = 16
 
-#: pass the coordinates to the Bernstein kernel as N separate arrays (see kernels/tensor.cl)
-_SOA = False
-
 
 def _check_kernel_shape(ndim: int, degrees: tuple[int, ...], nv: int) -> None:
     if ndim > MAX_KERNEL_NDIM:
@@ -123,15 +120,12 @@ def tensor_bernstein_evaluate_cl(
     count = stats is not None
     n = xf.shape[0]
     defines = {"KIND": 0, "NDIM": ndim, "NV": nv, "OUTSIDE": engine.OUTSIDE_CODES[outside],
-               "COUNT": int(count), "SOA": int(_SOA)}
+               "COUNT": int(count)}
     for a, d in enumerate(degrees):
         defines[f"D{a}"] = d
     prog = rt.program("tensor", dtype, defines)
     lanes = 8 if dtype == np.float64 else 16
-    if _SOA:
-        inputs = [np.ascontiguousarray(xf[:, a]) for a in range(ndim)]
-    else:
-        inputs = [xf]
+    inputs = [xf]
     outputs: list[tuple[tuple[int, ...], Any]] = [((nv,), dtype)]
     if count:
         outputs.append(((), np.uint8))

@@ -10,8 +10,13 @@
  * loop bounds; each coefficient is a scalar uniform across the lanes (read from global memory).
  *
  * Compile-time constants: NDIM, D0..D3 (degree per axis; unused axes 0), NV, OUTSIDE (a code of
- * common.h), COUNT (write a per-point outside flag), SOA (1: the coordinates arrive as NDIM
- * separate arrays x0..x3 of shape (n,); 0: one array x of shape (n, NDIM)), LANES.
+ * common.h), COUNT (write a per-point outside flag), LANES (points per work-item).
+ *
+ * Points arrive as x of shape (n, NDIM) (AoS): a full item loads its LANES*NDIM contiguous values
+ * with NDIM vector loads and de-interleaves them with swizzles. Measured on 2 cores (PoCL 3,
+ * AVX-512), 3-D degree 5, 3 outputs: kernel-only float32 ~185 M points/s for this layout and
+ * the same for separate x/y/z arrays transposed on the host, whose transposition then costs
+ * more end-to-end than it saves, so the host passes x as it comes.
  *
  * tensor_bspline: one point per work-item (coefficients are gathered per point, so lanes would
  * not share them): the interval by binary search in each knot vector, the k+1 non-zero basis
@@ -50,9 +55,6 @@
 #ifndef COUNT
 #define COUNT 0
 #endif
-#ifndef SOA
-#define SOA 0
-#endif
 
 #define K0 (D0 + 1)
 #define K1 (D1 + 1)
@@ -74,10 +76,27 @@ typedef CAT(long, LANES) mask_t;
 typedef CAT(float, LANES) vec_t;
 typedef CAT(int, LANES) mask_t;
 #endif
-typedef CAT(uchar, LANES) flag_t;
 #define VLOAD CAT(vload, LANES)
 #define VSTORE CAT(vstore, LANES)
 #define CONVERT_FLAG CAT(convert_uchar, LANES)
+#define UNROLL _Pragma("unroll")
+
+/* De-interleave three consecutive vectors r0|r1|r2 of (x, y, z) rows into x, y, z lanes with
+ * compile-time swizzles (the shuffle()/shuffle2() builtins are out-of-line calls on PoCL). */
+#if LANES == 16
+#define P0(r) r.s0369, r.scf
+#define P1(r) r.s147, r.sad
+#define P2(r) r.s258, r.sbe
+#define DEINTERLEAVE3(r0, r1, r2, X, Y, Z)   \
+    X = (vec_t)(P0(r0), P2(r1), P1(r2));     \
+    Y = (vec_t)(P1(r0), P0(r1), P2(r2));     \
+    Z = (vec_t)(P2(r0), P1(r1), P0(r2))
+#elif LANES == 8
+#define DEINTERLEAVE3(r0, r1, r2, X, Y, Z)   \
+    X = (vec_t)(r0.s036, r1.s147, r2.s25);   \
+    Y = (vec_t)(r0.s147, r1.s25, r2.s036);   \
+    Z = (vec_t)(r0.s25, r1.s036, r2.s147)
+#endif
 
 /* b[0..D] = Bernstein basis of degree D at u (vector lanes), triangular recurrence
  * B_{j,k} = (1-u) B_{j-1,k} + u B_{j-1,k-1}, updated in place from the top. */
@@ -86,43 +105,24 @@ typedef CAT(uchar, LANES) flag_t;
         const vec_t u_ = (u);                                \
         const vec_t w_ = (vec_t)(REAL(1)) - u_;              \
         b[0] = (vec_t)(REAL(1));                             \
-        for (int j_ = 1; j_ <= (D); ++j_) {                  \
+        UNROLL for (int j_ = 1; j_ <= (D); ++j_) {           \
             b[j_] = u_ * b[j_ - 1];                          \
-            for (int k_ = j_ - 1; k_ > 0; --k_)              \
+            UNROLL for (int k_ = j_ - 1; k_ > 0; --k_)       \
                 b[k_] = w_ * b[k_] + u_ * b[k_ - 1];         \
             b[0] = w_ * b[0];                                \
         }                                                    \
     } while (0)
 
-#if SOA
-#define X_ARGS global const real_t *x0 X_ARG1 X_ARG2 X_ARG3
-#define X_ARG1
-#define X_ARG2
-#define X_ARG3
-#if NDIM > 1
-#undef X_ARG1
-#define X_ARG1 , global const real_t *x1
-#endif
-#if NDIM > 2
-#undef X_ARG2
-#define X_ARG2 , global const real_t *x2
-#endif
-#if NDIM > 3
-#undef X_ARG3
-#define X_ARG3 , global const real_t *x3
-#endif
-#else
-#define X_ARGS global const real_t *x
-#endif
+#define X_ARGS global const real_t *restrict x
 
 #if COUNT
-#define FLAG_ARG , global uchar *flags
+#define FLAG_ARG , global uchar *restrict flags
 #else
 #define FLAG_ARG
 #endif
 
-/* one axis of a full block of LANES points: u = (x - lo) / (hi - lo), with the outside rule */
-#define AXIS_FULL(a, xv)                                                            \
+/* one axis: u = (x - lo) / (hi - lo), the outside flag (x < lo or x > hi), the clamp rule */
+#define AXIS(a, xv)                                                                 \
     {                                                                               \
         const vec_t xa_ = (xv);                                                     \
         const real_t lo_ = box[a], hi_ = box[NDIM + a];                             \
@@ -133,52 +133,34 @@ typedef CAT(uchar, LANES) flag_t;
     }
 
 #if KIND == 0
-kernel void tensor_bernstein(const int n, X_ARGS, global real_t *out FLAG_ARG,
-                             global const real_t *coef, global const real_t *box)
+kernel void tensor_bernstein(const int n, X_ARGS, global real_t *restrict out FLAG_ARG,
+                             global const real_t *restrict coef,
+                             global const real_t *restrict box)
 {
     const int base = (int)get_global_id(0) * LANES;
     if (base >= n) return;
     const bool full = base + LANES <= n;
 
-    /* ---- load LANES points (the tail item pads with lo, a point inside the box) ---- */
+    /* ---- load LANES points; the tail item pads with lo (a point inside the box) ---- */
     vec_t xs[NDIM];
     if (full) {
-#if SOA
-        xs[0] = VLOAD(0, x0 + base);
-#if NDIM > 1
-        xs[1] = VLOAD(0, x1 + base);
-#endif
-#if NDIM > 2
-        xs[2] = VLOAD(0, x2 + base);
-#endif
-#if NDIM > 3
-        xs[3] = VLOAD(0, x3 + base);
-#endif
+        /* LANES consecutive rows (x_0..x_{N-1}) are LANES*NDIM contiguous values */
+        global const real_t *xb = x + base * NDIM;
+#if NDIM == 1
+        xs[0] = VLOAD(0, xb);
+#elif NDIM == 3 && defined(DEINTERLEAVE3)
+        const vec_t r0 = VLOAD(0, xb), r1 = VLOAD(1, xb), r2 = VLOAD(2, xb);
+        DEINTERLEAVE3(r0, r1, r2, xs[0], xs[1], xs[2]);
 #else
-        real_t t_[NDIM][LANES];
-        for (int l = 0; l < LANES; ++l)
-            for (int a = 0; a < NDIM; ++a) t_[a][l] = x[(base + l) * NDIM + a];
-        for (int a = 0; a < NDIM; ++a) xs[a] = VLOAD(0, t_[a]);
+        UNROLL for (int l = 0; l < LANES; ++l)
+            UNROLL for (int a = 0; a < NDIM; ++a) xs[a][l] = xb[l * NDIM + a];
 #endif
     } else {
         real_t t_[NDIM][LANES];
         for (int l = 0; l < LANES; ++l) {
             const bool ok = base + l < n;
             const int p = ok ? base + l : base;
-#if SOA
-            t_[0][l] = ok ? x0[p] : box[0];
-#if NDIM > 1
-            t_[1][l] = ok ? x1[p] : box[1];
-#endif
-#if NDIM > 2
-            t_[2][l] = ok ? x2[p] : box[2];
-#endif
-#if NDIM > 3
-            t_[3][l] = ok ? x3[p] : box[3];
-#endif
-#else
             for (int a = 0; a < NDIM; ++a) t_[a][l] = ok ? x[p * NDIM + a] : box[a];
-#endif
         }
         for (int a = 0; a < NDIM; ++a) xs[a] = VLOAD(0, t_[a]);
     }
@@ -186,88 +168,84 @@ kernel void tensor_bernstein(const int n, X_ARGS, global real_t *out FLAG_ARG,
     /* ---- scale to the box, outside rule, 1-D bases ---- */
     mask_t out_m = (mask_t)(0);
     vec_t u[NDIM];
-    AXIS_FULL(0, xs[0]);
+    AXIS(0, xs[0]);
     vec_t b0[K0];
     BERNSTEIN(b0, D0, u[0]);
 #if NDIM > 1
-    AXIS_FULL(1, xs[1]);
+    AXIS(1, xs[1]);
     vec_t b1[K1];
     BERNSTEIN(b1, D1, u[1]);
 #endif
 #if NDIM > 2
-    AXIS_FULL(2, xs[2]);
+    AXIS(2, xs[2]);
     vec_t b2[K2];
     BERNSTEIN(b2, D2, u[2]);
 #endif
 #if NDIM > 3
-    AXIS_FULL(3, xs[3]);
+    AXIS(3, xs[3]);
     vec_t b3[K3];
     BERNSTEIN(b3, D3, u[3]);
 #endif
 
-    /* ---- contraction, last axis first ---- */
+    /* ---- contraction, last axis first (fully unrolled: coefficient offsets are constants) ---- */
     vec_t acc0[NV];
-    for (int v = 0; v < NV; ++v) acc0[v] = (vec_t)(REAL(0));
-    for (int i0 = 0; i0 < K0; ++i0) {
+    UNROLL for (int v = 0; v < NV; ++v) acc0[v] = (vec_t)(REAL(0));
+    UNROLL for (int i0 = 0; i0 < K0; ++i0) {
 #if NDIM == 1
-        for (int v = 0; v < NV; ++v) acc0[v] += coef[i0 * NV + v] * b0[i0];
+        UNROLL for (int v = 0; v < NV; ++v) acc0[v] += coef[i0 * NV + v] * b0[i0];
 #else
         vec_t acc1[NV];
-        for (int v = 0; v < NV; ++v) acc1[v] = (vec_t)(REAL(0));
-        for (int i1 = 0; i1 < K1; ++i1) {
+        UNROLL for (int v = 0; v < NV; ++v) acc1[v] = (vec_t)(REAL(0));
+        UNROLL for (int i1 = 0; i1 < K1; ++i1) {
 #if NDIM == 2
-            for (int v = 0; v < NV; ++v) acc1[v] += coef[(i0 * K1 + i1) * NV + v] * b1[i1];
+            UNROLL for (int v = 0; v < NV; ++v)
+                acc1[v] += coef[(i0 * K1 + i1) * NV + v] * b1[i1];
 #else
             vec_t acc2[NV];
-            for (int v = 0; v < NV; ++v) acc2[v] = (vec_t)(REAL(0));
-            for (int i2 = 0; i2 < K2; ++i2) {
+            UNROLL for (int v = 0; v < NV; ++v) acc2[v] = (vec_t)(REAL(0));
+            UNROLL for (int i2 = 0; i2 < K2; ++i2) {
 #if NDIM == 3
-                for (int v = 0; v < NV; ++v)
+                UNROLL for (int v = 0; v < NV; ++v)
                     acc2[v] += coef[((i0 * K1 + i1) * K2 + i2) * NV + v] * b2[i2];
 #else
                 vec_t acc3[NV];
-                for (int v = 0; v < NV; ++v) acc3[v] = (vec_t)(REAL(0));
-                for (int i3 = 0; i3 < K3; ++i3)
-                    for (int v = 0; v < NV; ++v)
+                UNROLL for (int v = 0; v < NV; ++v) acc3[v] = (vec_t)(REAL(0));
+                UNROLL for (int i3 = 0; i3 < K3; ++i3)
+                    UNROLL for (int v = 0; v < NV; ++v)
                         acc3[v] += coef[(((i0 * K1 + i1) * K2 + i2) * K3 + i3) * NV + v] * b3[i3];
-                for (int v = 0; v < NV; ++v) acc2[v] += acc3[v] * b2[i2];
+                UNROLL for (int v = 0; v < NV; ++v) acc2[v] += acc3[v] * b2[i2];
 #endif
             }
-            for (int v = 0; v < NV; ++v) acc1[v] += acc2[v] * b1[i1];
+            UNROLL for (int v = 0; v < NV; ++v) acc1[v] += acc2[v] * b1[i1];
 #endif
         }
-        for (int v = 0; v < NV; ++v) acc0[v] += acc1[v] * b0[i0];
+        UNROLL for (int v = 0; v < NV; ++v) acc0[v] += acc1[v] * b0[i0];
 #endif
     }
 
 #if OUTSIDE == OUTSIDE_NAN
-    for (int v = 0; v < NV; ++v) acc0[v] = select(acc0[v], (vec_t)(REAL_NAN), out_m);
+    UNROLL for (int v = 0; v < NV; ++v) acc0[v] = select(acc0[v], (vec_t)(REAL_NAN), out_m);
 #endif
 
-    /* ---- store (interleave the NV components of each point) ---- */
-    real_t o_[LANES * NV];
-    if (NV == 1) {
-        VSTORE(acc0[0], 0, o_);
-    } else {
-        real_t c_[NV][LANES];
-        for (int v = 0; v < NV; ++v) VSTORE(acc0[v], 0, c_[v]);
-        for (int l = 0; l < LANES; ++l)
-            for (int v = 0; v < NV; ++v) o_[l * NV + v] = c_[v][l];
-    }
+    /* ---- store: the LANES*NV values of the item are contiguous in out ---- */
+    global real_t *ob = out + base * NV;
     if (full) {
-        for (int j = 0; j < LANES * NV; ++j) out[base * NV + j] = o_[j];
-#if COUNT
-        VSTORE(CONVERT_FLAG(out_m & (mask_t)(1)), 0, flags + base);
-#endif
+        UNROLL for (int l = 0; l < LANES; ++l)
+            UNROLL for (int v = 0; v < NV; ++v) ob[l * NV + v] = acc0[v][l];
     } else {
         const int m = n - base;
-        for (int j = 0; j < m * NV; ++j) out[base * NV + j] = o_[j];
+        for (int l = 0; l < m; ++l)
+            for (int v = 0; v < NV; ++v) ob[l * NV + v] = acc0[v][l];
+    }
 #if COUNT
+    if (full) {
+        VSTORE(CONVERT_FLAG(out_m & (mask_t)(1)), 0, flags + base);
+    } else {
         uchar f_[LANES];
         VSTORE(CONVERT_FLAG(out_m & (mask_t)(1)), 0, f_);
-        for (int l = 0; l < m; ++l) flags[base + l] = f_[l];
-#endif
+        for (int l = 0; l < n - base; ++l) flags[base + l] = f_[l];
     }
+#endif
 }
 #endif /* KIND == 0 */
 
