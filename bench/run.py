@@ -383,7 +383,7 @@ def run_case(
             row["e2e_over_kernel"] = row["e2e_pts_s"] / row["kernel_pts_s"]
             if oracle is not None:
                 row["rel_err"] = _rel_err(out[:m], oracle)
-                if row["rel_err"] > AGREE[dtype.name]:
+                if not row["rel_err"] <= AGREE[dtype.name]:  # NaN is a mismatch too
                     row.update(
                         status="mismatch",
                         reason=f"relative error {row['rel_err']:.2e} against "
@@ -504,6 +504,20 @@ def _f(v: Any, fmt: str) -> str:
     return format(v, fmt)
 
 
+def _sig(v: Any) -> str:
+    """A rate with about 3 significant digits (no exponent above 1)."""
+    if v is None or not math.isfinite(v):
+        return "-"
+    a = abs(v)
+    if a >= 100:
+        return f"{v:.0f}"
+    if a >= 10:
+        return f"{v:.1f}"
+    if a >= 1:
+        return f"{v:.2f}"
+    return f"{v:.3g}"
+
+
 def _n(n: int) -> str:
     if n >= 1000 and n % 1000 == 0:
         e = int(math.log10(n))
@@ -520,18 +534,20 @@ def table_rows(rows: Sequence[dict[str, Any]]) -> list[list[str]]:
         cells = [r["case"], r["dtype"], _n(r["n"])]
         if "e2e_pts_s" in r:
             cells += [
-                _f(r["kernel_pts_s"] / 1e6, ".1f"), _f(r["e2e_pts_s"] / 1e6, ".1f"),
+                _sig(r["kernel_pts_s"] / 1e6), _sig(r["e2e_pts_s"] / 1e6),
                 _f(r.get("e2e_over_kernel"), ".2f"),
             ]
         else:
             cells += [r["status"], "-", "-"]
-        cells.append(_f(num["pts_s"] / 1e6, ".2f") if num.get("status") == "ok" else "n/a")
+        cells.append(_sig(num["pts_s"] / 1e6) if num.get("status") == "ok" else "n/a")
         best = r.get("best_baseline")
-        cells += [best or "n/a", _f(r.get("best_baseline_pts_s", 0) / 1e6 if best else None, ".2f")]
-        cells += [_f(r.get("e2e_over_numpy"), ".1f"), _f(r.get("e2e_over_baseline"), ".1f")]
-        cells += [_f(r.get("kernel_gflops"), ".1f"), _f(100 * r.get("frac_peak", math.nan), ".1f"),
-                  _f(r.get("kernel_gbs"), ".1f"), _f(100 * r.get("frac_copy", math.nan), ".0f"),
+        cells += [best or "n/a", _sig(r["best_baseline_pts_s"] / 1e6) if best else "-"]
+        cells += [_sig(r.get("e2e_over_numpy")), _sig(r.get("e2e_over_baseline"))]
+        cells += [_sig(r.get("kernel_gflops")), _sig(100 * r.get("frac_peak", math.nan)),
+                  _sig(r.get("kernel_gbs")), _sig(100 * r.get("frac_copy", math.nan)),
                   _f(r.get("rel_err"), ".1e")]
+        if r["status"] == "mismatch":
+            cells[-1] += " MISMATCH"
         out.append(cells)
     return out
 

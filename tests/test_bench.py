@@ -401,10 +401,11 @@ def _derive(cls: type, name: str, **kw: Any) -> bench_cases.Case:
 
 
 @pytest.mark.kernel
-def test_wrong_values_are_a_mismatch() -> None:
-    row = _tiny(_derive(_Shifted, "bezier5"))
+@pytest.mark.parametrize("shift", [1e-2, math.nan], ids=["shifted", "nan"])
+def test_wrong_values_are_a_mismatch(shift: float) -> None:
+    row = _tiny(_derive(_Shifted, "bezier5", shift=shift))
     assert row["status"] == "mismatch"
-    assert row["rel_err"] > 1e-3
+    assert not row["rel_err"] <= 1e-3
     assert "exceeds 1e-04" in row["reason"]
 
 
