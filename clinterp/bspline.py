@@ -224,15 +224,8 @@ class BSpline:
         self.extrapolate = _check_extrapolate(extrapolate)
         self.backend = check_backend(backend)
         self.device = device
-
-    @classmethod
-    def _unchecked(
-        cls, t: np.ndarray, c: np.ndarray, k: int, extrapolate: bool, backend: str, device: Any
-    ) -> BSpline:
-        obj = cls.__new__(cls)
-        obj.t, obj.c, obj.k = t, c, k
-        obj.extrapolate, obj.backend, obj.device = extrapolate, backend, device
-        return obj
+        # (t, c, k, nu) of the spline this one is the nu-th derivative of, else None
+        self._parent: tuple[np.ndarray, np.ndarray, int, int] | None = None
 
     @classmethod
     def from_farin(
@@ -311,11 +304,13 @@ class BSpline:
         dev = self.device if device is None else device
         if chunk is not None:
             chunk = check_int(chunk, "chunk", 1)
+        t, c, k = self.t, self.c, self.k
+        if self._parent is not None:  # a derivative: evaluate the original, as scipy does
+            t, c, k, nu0 = self._parent
+            nu += nu0
         if be == "numpy":
-            return bspline_evaluate(self.t, self.c, self.k, x, nu, ext)
-        return bspline_evaluate_cl(
-            self.t, self.c, self.k, x, nu, ext, device=dev, chunk=chunk
-        )
+            return bspline_evaluate(t, c, k, x, nu, ext)
+        return bspline_evaluate_cl(t, c, k, x, nu, ext, device=dev, chunk=chunk)
 
     def derivative(self, nu: int = 1) -> BSpline:
         """The ``nu``-th derivative as a new :class:`BSpline` of degree ``k - nu``.
@@ -336,5 +331,13 @@ class BSpline:
         td, cd, kd = bspline_derivative_coefficients(self.t, self.c, self.k, nu)
         cd = cd.astype(result_dtype(self.c), copy=False)
         # an interior knot of multiplicity k+1 gives multiplicity kd+2 here, which check_knots
-        # rejects although every evaluator handles it: build without re-validation
-        return BSpline._unchecked(td, cd, kd, self.extrapolate, self.backend, self.device)
+        # rejects: build without re-validation and evaluate through the original spline
+        obj = BSpline.__new__(BSpline)
+        obj.t, obj.c, obj.k = td, cd, kd
+        obj.extrapolate, obj.backend, obj.device = self.extrapolate, self.backend, self.device
+        if self._parent is None:
+            obj._parent = (self.t, self.c, self.k, nu)
+        else:
+            t, c, k, nu0 = self._parent
+            obj._parent = (t, c, k, nu0 + nu)
+        return obj

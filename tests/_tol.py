@@ -29,6 +29,15 @@ GROWTH["bezier"] = lambda degree: 1.5 * degree + 1.0
 # explicit sum over the basis (reference.bernstein_evaluate): each basis value is built with at
 # most 3N roundings as above, then the (N+1)-term dot product adds at most N: gamma_{4N}.
 GROWTH["bernstein_sum"] = lambda degree: 2.0 * degree + 1.0
+# de Boor (reference and kernels/bspline.cl), degree k, on the base interval. Each level is
+# d' = d0 + a (d1 - d0) with a = (x - t_j) / (t_{j+k+1-r} - t_j) in [0, 1] (t_j <= x <= the upper
+# knot), so all d stay within M = max|c| and earlier errors propagate with weight (1-a) + a = 1.
+# Local error of a level: a carries <= 3 roundings (two differences, one quotient), d1 - d0 and the
+# product one each (weighted by a|d1 - d0| <= 2M), the sum one (weighted by |d'| <= M):
+# <= (5 * 2 + 1) u M = 11 u M. k levels: 11 k u M; a derivative's coefficients (formed in float64
+# from the same inputs, rounded once) add u M. With u = eps/2: 5.5 k + 0.5 (+ 1 slack for the
+# second-order terms). Scale: max|c| of the evaluated (derivative) spline.
+GROWTH["bspline"] = lambda k: 5.5 * k + 1.5
 # N-linear on a rectilinear grid (reference.linear.grid_interpolate and kernels/grid.cl), N axes.
 # Per axis t = (x - a_i) / (a_{i+1} - a_i) (kernel: (x - a_i) * rh_i, rh_i rounded once): <= 3
 # roundings, |dt| <= 3u|t|. Level k: v = fl(1 - t) A + t B. With T = max(|t| + |1-t|) (1 inside
@@ -47,6 +56,20 @@ GROWTH["barycentric_coords"] = lambda n: 0.5 * (n + 3) + 1.0
 # (2n+4) u sum_r S_r |A_r| = (n+2) eps (+ 1 slack). Scale: max over points and components of
 # sum_r S_r |A_r|.
 GROWTH["barycentric_interp"] = lambda n: n + 3.0
+# Distortion correction in float32 (DistortionModel.correct -> kernels/tensor.cl), 3 axes, degree d
+# (the largest), against the float64 evaluation at the same float32 points; u = eps/2.
+# (1) the coefficients rounded to float32: u max|c| (basis non-negative, summing to 1 in the box).
+# (2) per axis the basis values, by the Bernstein triangle or Cox-de Boor (whose knot differences
+#     add 2d): <= 5d roundings relative, then the (d+1)-term contraction of that axis <= d+1, all
+#     on sums of non-negative terms: (6d+1) u max|c| per axis.
+# (3) the coordinate in units of the span h (h = hi - lo for Bernstein, the knot spacing for
+#     B-splines): (x - lo) / (hi - lo) or x - t_j with lo, hi, t_j rounded to float32 carries
+#     |du| <= (2R + 2) eps, R = max(|lo|, |hi|) / h; the derivative in those units is bounded by
+#     2d max|c| (differences of coefficients; for clamped uniform knots t_{i+k} - t_i >= h).
+# Sum: 0.5 + 3 ((6d+1)/2 + 2d (2R + 2)). Scale: max|c|; ``ratio`` = R of the worst axis.
+GROWTH["distortion_correct"] = lambda degree, ratio: 0.5 + 3 * (
+    (6 * degree + 1) / 2 + 2 * degree * (2 * ratio + 2)
+)
 
 
 def bound(kind: str, dtype: object, scale: float, **params: float) -> float:
