@@ -229,6 +229,19 @@ def _rel_err(a: np.ndarray, e: np.ndarray) -> float:
     return float(np.max(np.abs(a - e))) / max(scale, np.finfo(np.float64).tiny) if e.size else 0.0
 
 
+def _finite(obj: Any) -> Any:
+    """``obj`` with non-finite floats replaced by None (strict JSON has no NaN/Infinity)."""
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite(v) for v in obj]
+    if isinstance(obj, (float, np.floating)):
+        return float(obj) if math.isfinite(obj) else None
+    if isinstance(obj, np.integer):
+        return int(obj)
+    return obj
+
+
 def _reason(exc: BaseException) -> str:
     text = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
     return f"{type(exc).__name__}: {text}"[:200]
@@ -749,6 +762,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         device = int(device)
     rt = get_runtime(device)
     env = environment(rt)
+    env["argv"] = " ".join(argv)
+    env["repeat"] = f"{repeat} clinterp, {ref_repeat or repeat} numpy/baselines (median)"
     probe_d: dict[str, Any] | None = None
     if not args.no_probe:
         from .probe import probe
@@ -782,11 +797,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     progress(f"done in {time.perf_counter() - t_start:.1f} s")
     if args.json:
         with open(args.json, "w") as fh:
-            fh.write(json.dumps({"type": "env", "argv": argv, **env}) + "\n")
+            fh.write(json.dumps({"type": "env", **env}) + "\n")
             if probe_d:
-                fh.write(json.dumps({"type": "probe", **probe_d}) + "\n")
+                fh.write(json.dumps(_finite({"type": "probe", **probe_d})) + "\n")
             for r in [*rows, *tg]:
-                fh.write(json.dumps(r, default=float) + "\n")
+                fh.write(json.dumps(_finite(r), allow_nan=False) + "\n")
     if args.markdown:
         write_markdown(Path(args.markdown), env, probe_d, rows, tg, argv)
     return 1 if any(r["status"] in ("error", "mismatch") for r in rows) else 0

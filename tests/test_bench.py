@@ -457,3 +457,24 @@ def test_tiny_run(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert "| case | dtype | n | kernel Mpt/s |" in text
     for c in CASES:
         assert f"| {c} | float32 |" in text
+
+
+@pytest.mark.kernel
+def test_ref_points_and_skips() -> None:
+    case = CASES["trilinear"]
+    row = _tiny(case, np.float64, ref_points=20, ref_chunk=7)
+    assert row["status"] == "ok"
+    assert row["numpy"]["n"] == 20 and row["numpy"]["rel_err"] <= 1e-12
+    assert all(b["n"] == 20 for b in row["baselines"].values() if b["status"] == "ok")
+    assert row["rel_err"] <= 1e-9  # clinterp's first 20 values against the baseline's
+    row = _tiny(case, skip_numpy=True, skip_baselines=True)
+    assert row["status"] == "ok" and row["baselines"] == {}
+    assert row["numpy"] == {"status": "n/a", "reason": "skipped"}
+    assert "rel_err" not in row and "best_baseline" not in row
+    assert "-" in bench_run.format_table([row])
+
+
+def test_json_has_no_nan() -> None:
+    rec = bench_run._finite({"a": math.nan, "b": [1.0, math.inf, np.float32(2)], "c": np.int64(3)})
+    assert rec == {"a": None, "b": [1.0, None, 2.0], "c": 3}
+    assert json.dumps(rec, allow_nan=False)
