@@ -1,0 +1,648 @@
+"""The ``clinterp`` command: fit a distortion model, correct point-cloud files, demo, benchmarks.
+
+::
+
+    clinterp fit MEASURED TRUTH -o MODEL [--degree 5] [--basis bernstein|bspline] [--margin M]
+                 [--folds 5] [--plot FILE.png]
+    clinterp correct -m MODEL INPUT [OUTPUT] [--chunk N] [--device D] [--outside MODE]
+                 [--in-place]
+    clinterp devices
+    clinterp demo [--points 10000000] [--degree 5] [--device D]
+    clinterp bench [ARGS ...]
+
+Exit status 0 on success; on a user error (bad file, bad argument, missing optional package,
+no OpenCL device) one line ``clinterp <command>: error: ...`` on stderr and status 1 (argparse
+usage errors: 2; interrupted: 130). ``CLINTERP_DEBUG=1`` shows the traceback instead.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import importlib.util
+import math
+import os
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import __version__
+from .errors import ClinterpError
+
+__all__ = ["build_parser", "cross_validate", "main", "plot_fit", "synthetic_warp"]
+
+#: cross-validated RMS above this multiple of the training RMS is reported as over-fitting
+OVERFIT_RATIO = 1.5
+
+
+class UserError(Exception):
+    """A problem with the user's input, reported as one line without a traceback."""
+
+
+# ---------------------------------------------------------------------------------- helpers
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text.replace("_", ""))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return v
+
+
+def _nonneg_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}") from None
+    if not (math.isfinite(v) and v >= 0):
+        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text!r}")
+    return v
+
+
+def _one_line(exc: BaseException) -> str:
+    text = str(exc).strip() or type(exc).__name__
+    first = text.splitlines()[0].strip()
+    if isinstance(exc, OSError) and exc.filename and str(exc.filename) not in first:
+        first += f": {exc.filename}"
+    return first
+
+
+def _n_coefficients(basis: str, degree: int) -> int:
+    if basis == "bernstein":
+        return (degree + 1) ** 3
+    from .distortion import DEFAULT_N_KNOTS
+
+    return (DEFAULT_N_KNOTS + degree + 1) ** 3
+
+
+def _require_matplotlib() -> Any:
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        raise UserError(
+            "--plot needs matplotlib, which is not installed; install it with "
+            "`pip install 'clinterp[plot]'`"
+        ) from None
+    return plt
+
+
+def _check_writable_target(path: str, what: str) -> Path:
+    p = Path(path)
+    parent = p.parent if str(p.parent) else Path(".")
+    if not parent.is_dir():
+        raise UserError(f"{what} directory {str(parent)!r} does not exist")
+    if not os.access(parent, os.W_OK):
+        raise UserError(f"{what} directory {str(parent)!r} is not writable")
+    if p.is_dir():
+        raise UserError(f"{what} {str(p)!r} is a directory")
+    return p
+
+
+def _residual_stats(r: np.ndarray) -> tuple[float, float, np.ndarray]:
+    """RMS and max of the 3-D residual length, RMS per axis."""
+    length2 = np.einsum("ij,ij->i", r, r)
+    return (float(np.sqrt(length2.mean())), float(np.sqrt(length2.max())),
+            np.sqrt((r**2).mean(axis=0)))
+
+
+def _fmt(v: float) -> str:
+    return f"{v:.4g}"
+
+
+# ------------------------------------------------------------------------ cross-validation
+
+
+def cross_validate(
+    measured: np.ndarray,
+    truth: np.ndarray,
+    degree: int,
+    *,
+    basis: str = "bernstein",
+    box: tuple[np.ndarray, np.ndarray],
+    folds: int = 5,
+    seed: int = 0,
+) -> float:
+    """k-fold cross-validated RMS of the 3-D residual length of a distortion fit.
+
+    Each fold is fitted on the other samples with the same ``box`` (so the held-out points are
+    scaled exactly as by the full model) and evaluated on its own samples.
+
+    Parameters
+    ----------
+    measured, truth : ndarray, shape (n, 3)
+        Samples.
+    degree : int
+        Degree per axis.
+    basis : {"bernstein", "bspline"}
+        Tensor basis.
+    box : (ndarray, ndarray)
+        The full model's box.
+    folds : int
+        Number of folds (>= 2).
+    seed : int
+        Seed of the fold assignment.
+
+    Returns
+    -------
+    float
+        ``sqrt(mean |truth - corrected|**2)`` over all held-out samples.
+    """
+    from .distortion import fit_distortion
+
+    n = len(measured)
+    if folds < 2 or folds > n:
+        raise ValueError(f"folds must be in [2, {n}], got {folds}")
+    perm = np.random.default_rng(seed).permutation(n)
+    sq = 0.0
+    for test in np.array_split(perm, folds):
+        train = np.setdiff1d(perm, test, assume_unique=True)
+        m = fit_distortion(measured[train], truth[train], degree, basis=basis, box=box)
+        pred = m.correct(measured[test], backend="numpy")
+        sq += float(((truth[test] - pred) ** 2).sum())
+    return math.sqrt(sq / n)
+
+
+# ---------------------------------------------------------------------------------- plot
+
+
+def plot_fit(
+    path: str | os.PathLike,
+    measured: np.ndarray,
+    truth: np.ndarray,
+    corrected: np.ndarray,
+    *,
+    title: str = "",
+) -> None:
+    """Write a PNG: residual-length histograms before/after, and error against position.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        Output image (any format matplotlib writes; PNG intended).
+    measured, truth, corrected : ndarray, shape (n, 3)
+        The samples and the model's correction of ``measured``.
+    title : str
+        Figure title.
+    """
+    plt = _require_matplotlib()
+    before = truth - measured
+    after = truth - corrected
+    lb = np.linalg.norm(before, axis=1)
+    la = np.linalg.norm(after, axis=1)
+    fig = plt.figure(figsize=(13, 10), dpi=100, layout="constrained")
+    grid = fig.add_gridspec(3, 3, height_ratios=[1.1, 1, 1])
+    ax = fig.add_subplot(grid[0, :])
+    lo = max(min(lb.min(), la.min()), 1e-12 * max(lb.max(), 1e-300))
+    hi = max(lb.max(), la.max())
+    bins = np.geomspace(lo, hi * 1.0001, 60) if hi > lo else 30
+    ax.hist(lb, bins=bins, alpha=0.6, color="tab:orange",
+            label=f"before: RMS {_fmt(np.sqrt((lb**2).mean()))}, max {_fmt(lb.max())}")
+    ax.hist(la, bins=bins, alpha=0.6, color="tab:blue",
+            label=f"after: RMS {_fmt(np.sqrt((la**2).mean()))}, max {_fmt(la.max())}")
+    if hi > lo:
+        ax.set_xscale("log")
+    ax.set_xlabel("residual length |truth − point| (data units, log scale)")
+    ax.set_ylabel("samples")
+    ax.set_title("residual magnitude before and after correction")
+    ax.legend(loc="upper left")
+    for a, name in enumerate("xyz"):
+        for row, (res, label, color) in enumerate(
+            ((before, "before", "tab:orange"), (after, "after", "tab:blue")), start=1
+        ):
+            axp = fig.add_subplot(grid[row, a])
+            axp.scatter(measured[:, a], res[:, a], s=4, alpha=0.5, color=color, linewidths=0)
+            axp.axhline(0.0, color="0.3", lw=0.8)
+            axp.set_xlabel(f"measured {name}")
+            axp.set_ylabel(f"{label}: truth {name} − {'measured' if row == 1 else 'corrected'}"
+                           f" {name}")
+            rms = float(np.sqrt((res[:, a] ** 2).mean()))
+            axp.set_title(f"{name} error {label} correction (RMS {_fmt(rms)})", fontsize=10)
+            axp.grid(alpha=0.3)
+    if title:
+        fig.suptitle(title)
+    fig.savefig(path)
+    plt.close(fig)
+
+
+# ---------------------------------------------------------------------------------- fit
+
+
+def _cmd_fit(args: argparse.Namespace) -> int:
+    from .distortion import fit_distortion
+    from .pointcloud import read_points
+
+    out = _check_writable_target(args.output, "-o MODEL")
+    if args.plot:
+        _require_matplotlib()
+        _check_writable_target(args.plot, "--plot")
+    if args.folds == 1:
+        raise UserError("--folds must be >= 2 (or 0 to skip cross-validation), got 1")
+    measured = read_points(args.measured, dtype=np.float64, name="MEASURED")
+    truth = read_points(args.truth, dtype=np.float64, name="TRUTH")
+    n = len(measured)
+    if len(truth) != n:
+        raise UserError(
+            f"MEASURED has {n} points but TRUTH has {len(truth)}; they must hold the same "
+            "points in the same order"
+        )
+    ncoef = _n_coefficients(args.basis, args.degree)
+    if n < ncoef:
+        raise UserError(
+            f"too few samples for degree {args.degree} ({args.basis}): {n} samples, but the "
+            f"model has {ncoef} coefficients per axis; give at least {ncoef} (several times "
+            "more, well spread) or lower --degree"
+        )
+    t0 = time.perf_counter()
+    model = fit_distortion(measured, truth, args.degree, basis=args.basis, margin=args.margin)
+    t_fit = time.perf_counter() - t0
+    corrected = model.correct(measured, backend="numpy")
+    rb, mb, ab = _residual_stats(truth - measured)
+    ra, ma, aa = _residual_stats(truth - corrected)
+    st = model.stats
+    lo, hi = model.box
+    print(f"fit: {n} samples, {args.basis} degree {args.degree}, "
+          f"{ncoef} coefficients per axis ({3 * ncoef} in all), fitted in {t_fit:.2f} s")
+    if st is not None:
+        print(f"design matrix: rank {st.rank} of {st.n_coefficients}, "
+              f"condition number {st.condition:.3g}")
+    print(f"box: lo [{', '.join(_fmt(v) for v in lo)}]  hi [{', '.join(_fmt(v) for v in hi)}]")
+    print(f"{'residual |truth - point|':<26}{'RMS':>11}{'max':>11}"
+          f"{'RMS x':>11}{'RMS y':>11}{'RMS z':>11}")
+    for label, r, m, a in (("before (measured)", rb, mb, ab), ("after (corrected)", ra, ma, aa)):
+        print(f"  {label:<24}{_fmt(r):>11}{_fmt(m):>11}"
+              + "".join(f"{_fmt(v):>11}" for v in a))
+    if args.folds:
+        per_fold = n - math.ceil(n / args.folds)
+        if per_fold < ncoef:
+            print(f"cross-validation skipped: {args.folds}-fold training sets have {per_fold} "
+                  f"samples, fewer than the {ncoef} coefficients")
+        else:
+            cv = cross_validate(measured, truth, args.degree, basis=args.basis,
+                                box=model.box, folds=args.folds)
+            ratio = cv / ra if ra > 0 else math.inf
+            print(f"{args.folds}-fold cross-validated RMS: {_fmt(cv)} "
+                  f"({ratio:.2f} x the training RMS)")
+            if ratio > OVERFIT_RATIO:
+                _overfit_advice(measured, truth, args, model.box, cv, ratio)
+    model.save(out)
+    print(f"wrote {out}")
+    if args.plot:
+        plot_fit(args.plot, measured, truth, corrected,
+                 title=f"{Path(args.measured).name}: {args.basis} degree {args.degree}, "
+                 f"{n} samples")
+        print(f"wrote {args.plot}")
+    return 0
+
+
+def _overfit_advice(measured: np.ndarray, truth: np.ndarray, args: argparse.Namespace,
+                    box: Any, cv: float, ratio: float) -> None:
+    n = len(measured)
+    lines = [f"warning: the cross-validated RMS is {ratio:.1f} x the training RMS: degree "
+             f"{args.degree} over-fits these {n} samples"]
+    tried = []
+    for d in range(args.degree - 1, max(0, args.degree - 4), -1):
+        need = _n_coefficients(args.basis, d)
+        if n - math.ceil(n / args.folds) < need:
+            continue
+        try:
+            tried.append((cross_validate(measured, truth, d, basis=args.basis, box=box,
+                                         folds=args.folds), d))
+        except ValueError:  # a fold that does not determine the lower-degree model
+            continue
+    better = sorted(t for t in tried if t[0] < cv)
+    if better:
+        best_cv, best_d = better[0]
+        table = ", ".join(f"degree {d}: {_fmt(c)}" for c, d in sorted(tried, key=lambda t: -t[1]))
+        lines.append(f"warning: by {args.folds}-fold CV, --degree {best_d} does better "
+                     f"(CV RMS {_fmt(best_cv)} vs {_fmt(cv)}; {table})")
+    else:
+        lines.append("warning: no lower degree does better by CV; more (well spread) samples "
+                     "would help")
+    for line in lines:
+        print(line, file=sys.stderr)
+
+
+# ------------------------------------------------------------------------------ correct
+
+
+def _resolve_device(spec: str | None) -> Any:
+    if spec is None:
+        return None
+    from .engine import get_runtime
+
+    get_runtime(spec)  # fails early with the list of devices
+    return spec
+
+
+def _cmd_correct(args: argparse.Namespace) -> int:
+    from .distortion import load_model
+    from .pointcloud import correct_file
+
+    output = args.output
+    if output is None:
+        if not args.in_place:
+            raise UserError("OUTPUT is required (or pass --in-place to replace INPUT)")
+        output = args.input
+    device = _resolve_device(args.device)
+    model = load_model(args.model)
+    res = correct_file(model, args.input, output, chunk=args.chunk, outside=args.outside,
+                       device=device, in_place=args.in_place)
+    n = res.n_points
+    pct = 100.0 * res.n_outside / n if n else 0.0
+    print(f"corrected {n:,} points: {args.input} -> {output}")
+    print(f"outside the model's box: {res.n_outside:,} ({pct:.2f} %), outside={args.outside}")
+    corr = n / res.correct_seconds if res.correct_seconds > 0 else math.nan
+    print(f"time {res.seconds:.2f} s in {res.chunks} chunk(s): {res.points_per_second / 1e6:.3g} "
+          f"Mpoints/s end to end (reading, correcting, writing), correction alone "
+          f"{corr / 1e6:.3g} Mpoints/s")
+    return 0
+
+
+# ------------------------------------------------------------------------------ devices
+
+
+def _cmd_devices(args: argparse.Namespace) -> int:
+    from .engine import devices, get_runtime
+
+    for d in devices():
+        print(d)
+    print(f"default: {get_runtime(None).name}"
+          + (f" (CLINTERP_DEVICE={os.environ['CLINTERP_DEVICE']})"
+             if os.environ.get("CLINTERP_DEVICE") else ""))
+    return 0
+
+
+# --------------------------------------------------------------------------------- demo
+
+#: tracking volume of the synthetic EM tracker (mm): field generator at the origin
+DEMO_BOX = (np.array([-250.0, -250.0, 50.0]), np.array([250.0, 250.0, 550.0]))
+
+
+def synthetic_warp(p: np.ndarray) -> np.ndarray:
+    """A smooth EM-tracker-like distortion of true positions ``p`` (mm) into measured ones.
+
+    Position error grows with distance from the field generator (a radial scale error of up to
+    about 1 %), a slow swirl about the z axis, and a few-mm bulge towards a metal object near
+    one corner of the volume.
+
+    Parameters
+    ----------
+    p : ndarray, shape (n, 3)
+        True positions in millimetres.
+
+    Returns
+    -------
+    ndarray, shape (n, 3)
+        Distorted (measured) positions, without noise.
+    """
+    p = np.asarray(p, dtype=np.float64)
+    r = np.sqrt(np.einsum("ij,ij->i", p, p))[:, None]
+    radial = p * (0.004 + 0.006 * (r / 600.0) ** 2)
+    ang = 0.004 * (p[:, 2:3] - 50.0) / 500.0
+    swirl = np.concatenate([-p[:, 1:2] * ang, p[:, 0:1] * ang, np.zeros_like(ang)], axis=1)
+    metal = np.array([200.0, -200.0, 450.0])
+    d = p - metal
+    bump = 3.0 * np.exp(-np.einsum("ij,ij->i", d, d) / (2 * 180.0**2))[:, None]
+    pull = -bump * d / 180.0
+    return p + radial + swirl + pull
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    from .distortion import fit_distortion
+    from .engine import get_runtime
+
+    rt = get_runtime(args.device)  # the default device unless --device
+    dtype = np.dtype(args.dtype)
+    rng = np.random.default_rng(args.seed)
+    lo, hi = DEMO_BOX
+    ncoef = _n_coefficients("bernstein", args.degree)
+    if args.samples < ncoef:
+        raise UserError(f"--samples {args.samples} is fewer than the {ncoef} coefficients of "
+                        f"degree {args.degree}")
+    print(f"synthetic EM tracker: volume {lo.tolist()} .. {hi.tolist()} mm, noise "
+          f"{args.noise} mm per axis")
+    # calibration: a jittered grid of samples, measured with noise
+    truth = rng.uniform(lo, hi, (args.samples, 3))
+    measured = synthetic_warp(truth) + rng.normal(0.0, args.noise, truth.shape)
+    t0 = time.perf_counter()
+    model = fit_distortion(measured, truth, args.degree, margin=0.02)
+    t_fit = time.perf_counter() - t0
+    st = model.stats
+    cond = f", condition {st.condition:.3g}" if st is not None else ""
+    print(f"fit: {args.samples} samples, Bernstein degree {args.degree} ({ncoef} coefficients "
+          f"per axis){cond}, {t_fit:.2f} s")
+    n, block = args.points, min(args.points, 1 << 21)
+    sq_b = sq_a = 0.0
+    max_b = max_a = 0.0
+    n_out = 0
+    t_corr = 0.0
+    model.correct(measured[:8].astype(dtype), device=rt)  # build the kernel outside the clock
+    for start in range(0, n, block):
+        m = min(block, n - start)
+        p = rng.uniform(lo, hi, (m, 3))
+        q = (synthetic_warp(p) + rng.normal(0.0, args.noise, (m, 3))).astype(dtype)
+        t1 = time.perf_counter()
+        c, k = model.correct(q, return_outside=True, device=rt)
+        t_corr += time.perf_counter() - t1
+        n_out += k
+        eb = np.einsum("ij,ij->i", q - p, q - p)
+        ea = np.einsum("ij,ij->i", c - p, c - p)
+        sq_b += float(eb.sum())
+        sq_a += float(ea.sum())
+        max_b = max(max_b, float(eb.max()))
+        max_a = max(max_a, float(ea.max()))
+    rate = n / t_corr if t_corr > 0 else math.nan
+    noise_rms = args.noise * math.sqrt(3)
+    print(f"corrected {n:,} {dtype.name} points on {rt.name} in {t_corr:.2f} s: "
+          f"{rate / 1e6:.3g} Mpoints/s ({rate:.4g} points/s); {n_out:,} outside the box")
+    print(f"{'error |point - truth| (mm)':<28}{'RMS':>10}{'max':>10}")
+    print(f"  {'before (measured)':<26}{math.sqrt(sq_b / n):>10.4f}{math.sqrt(max_b):>10.4f}")
+    print(f"  {'after (corrected)':<26}{math.sqrt(sq_a / n):>10.4f}{math.sqrt(max_a):>10.4f}")
+    print(f"  {'noise floor':<26}{noise_rms:>10.4f}")
+    return 0
+
+
+# -------------------------------------------------------------------------------- bench
+
+
+def _bench_path() -> Path:
+    """Where the checkout keeps the benchmark suite (``<repo>/bench/run.py``)."""
+    return Path(__file__).resolve().parent.parent / "bench" / "run.py"
+
+
+def _load_bench() -> Any:
+    """``main`` of the benchmark suite: ``clinterp.bench.run`` (wheel) or ``bench/run.py``."""
+    try:
+        return importlib.import_module("clinterp.bench.run").main
+    except ModuleNotFoundError as exc:
+        if exc.name not in ("clinterp.bench", "clinterp.bench.run"):
+            raise
+    path = _bench_path()
+    if not path.is_file():
+        raise UserError(
+            "the benchmark suite is not available in this installation (neither the module "
+            f"clinterp.bench.run nor {path} exists)"
+        )
+    root = str(path.parent.parent)
+    if root not in sys.path:
+        sys.path.insert(0, root)
+    mod = importlib.import_module(f"{path.parent.name}.run")  # a package: run.py imports .cases
+    if Path(mod.__file__ or "").resolve() != path or not callable(getattr(mod, "main", None)):
+        raise UserError(f"{path} could not be imported as the benchmark suite with main(argv)")
+    return mod.main
+
+
+def _cmd_bench(argv: list[str]) -> int:
+    rc = _load_bench()(argv)
+    return int(rc) if isinstance(rc, (int, np.integer)) else 0
+
+
+# ------------------------------------------------------------------------------- parser
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the ``clinterp`` command (one subparser per subcommand)."""
+    parser = argparse.ArgumentParser(
+        prog="clinterp",
+        description="OpenCL batch interpolation and 3-D distortion correction of point clouds.",
+        epilog="Point-cloud formats (by extension): .npy .csv .txt .xyz .ply .las .laz. "
+        "Run `clinterp COMMAND --help` for each command.",
+    )
+    parser.add_argument("--version", action="version", version=f"clinterp {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    p = sub.add_parser(
+        "fit", help="fit a distortion correction from measured and true points",
+        description="Fit a tensor-product correction mapping MEASURED points to TRUTH, print a "
+        "fit report (residuals before/after, condition number, k-fold cross-validated RMS with "
+        "an over-fitting warning) and save the model.",
+    )
+    p.add_argument("measured", metavar="MEASURED", help="points as the sensor reported them")
+    p.add_argument("truth", metavar="TRUTH", help="the same points' true positions, same order")
+    p.add_argument("-o", "--output", metavar="MODEL", required=True,
+                   help="model file to write (.npz)")
+    p.add_argument("--degree", type=_positive_int, default=5,
+                   help="degree per axis (default 5: 216 coefficients per axis)")
+    p.add_argument("--basis", choices=("bernstein", "bspline"), default="bernstein",
+                   help="tensor basis (default bernstein)")
+    p.add_argument("--margin", type=_nonneg_float, default=0.0,
+                   help="grow the measured bounding box by this fraction per side (default 0)")
+    p.add_argument("--folds", type=int, default=5,
+                   help="k of the k-fold cross-validation (default 5; 0 skips it)")
+    p.add_argument("--plot", metavar="FILE.png",
+                   help="write residual histograms and error-vs-position plots (matplotlib)")
+    p.set_defaults(func=_cmd_fit)
+
+    p = sub.add_parser(
+        "correct", help="correct a point-cloud file with a model",
+        description="Correct every point of INPUT with MODEL and write OUTPUT (format from its "
+        "extension; same format keeps every other attribute). Streams in chunks; OUTPUT is "
+        "written to a temporary file and renamed at the end.",
+    )
+    p.add_argument("-m", "--model", required=True, metavar="MODEL", help="model from `fit`")
+    p.add_argument("input", metavar="INPUT", help="point-cloud file to correct")
+    p.add_argument("output", metavar="OUTPUT", nargs="?",
+                   help="corrected file (may be omitted with --in-place)")
+    p.add_argument("--chunk", type=_positive_int, default=1 << 20,
+                   help="points per chunk; bounds the memory (default 1048576)")
+    p.add_argument("--device", metavar="D",
+                   help="OpenCL device: index or name substring (see `clinterp devices`)")
+    p.add_argument("--outside", choices=("extrapolate", "clamp", "nan", "raise"),
+                   default="extrapolate",
+                   help="points outside the model's box (default extrapolate)")
+    p.add_argument("--in-place", action="store_true",
+                   help="allow OUTPUT to be INPUT (replaced atomically)")
+    p.set_defaults(func=_cmd_correct)
+
+    p = sub.add_parser("devices", help="list the OpenCL devices",
+                       description="List the OpenCL devices and the default one.")
+    p.set_defaults(func=_cmd_devices)
+
+    p = sub.add_parser(
+        "demo", help="synthetic distorted cloud: fit, correct, report accuracy and throughput",
+        description="Make a synthetic EM-tracker-like distorted cloud, fit a Bernstein "
+        "correction on calibration samples, correct --points points on the device and print "
+        "accuracy before/after and throughput.",
+    )
+    p.add_argument("--points", type=_positive_int, default=10_000_000,
+                   help="points to correct (default 10000000)")
+    p.add_argument("--degree", type=_positive_int, default=5, help="degree per axis (default 5)")
+    p.add_argument("--device", metavar="D", help="OpenCL device (default: the default device)")
+    p.add_argument("--samples", type=_positive_int, default=3000,
+                   help="calibration samples (default 3000)")
+    p.add_argument("--noise", type=_nonneg_float, default=0.05,
+                   help="measurement noise per axis, mm (default 0.05)")
+    p.add_argument("--dtype", choices=("float64", "float32"), default="float64",
+                   help="precision of the corrected points (default float64)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.set_defaults(func=_cmd_demo)
+
+    p = sub.add_parser(
+        "bench", help="run the benchmark suite (bench/run.py)",
+        description="Run the benchmark suite; every ARG is passed to its main(argv) "
+        "(`clinterp bench --help` also shows the suite's own options when it is installed).",
+    )
+    p.add_argument("args", nargs=argparse.REMAINDER, metavar="ARGS",
+                   help="arguments for the benchmark suite")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the ``clinterp`` command.
+
+    Parameters
+    ----------
+    argv : sequence of str, optional
+        Arguments without the program name; default ``sys.argv[1:]``.
+
+    Returns
+    -------
+    int
+        Exit status.
+    """
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser()
+    command = argv[0] if argv else ""
+    try:
+        if command == "bench":
+            rest = argv[1:]
+            if rest in (["-h"], ["--help"]):
+                bench = parser._subparsers._group_actions[0].choices["bench"]  # type: ignore
+                print(bench.format_help())
+                try:
+                    fn = _load_bench()
+                except UserError as exc:
+                    print(f"({exc})")
+                    return 0
+                print("benchmark suite options:")
+                try:
+                    fn(["--help"])
+                except SystemExit:
+                    pass
+                return 0
+            return _cmd_bench(rest)
+        args = parser.parse_args(argv)
+        return int(args.func(args))
+    except KeyboardInterrupt:
+        print(f"clinterp {command}: interrupted", file=sys.stderr)
+        return 130
+    except (UserError, ClinterpError, ValueError, TypeError, OSError, ImportError) as exc:
+        if os.environ.get("CLINTERP_DEBUG"):
+            raise
+        print(f"clinterp {command}: error: {_one_line(exc)}",
+              file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":  # pragma: no cover - exercised through subprocess in the tests
+    sys.exit(main())
