@@ -1,0 +1,552 @@
+"""3-D distortion correction: fitting a known warp, statistics, correction, model files.
+
+Oracles: a smooth EM-tracker-like warp that is itself a polynomial of degree <= 5 per axis of the
+measured coordinates (so the fit must reproduce it), dense design matrices built here from the
+explicit binomial Bernstein formula and scipy's BSpline.design_matrix, statistics recomputed
+directly with numpy, and noise statistics against their expected values.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+import scipy.interpolate as si
+from _tol import assert_close
+from conftest import size
+
+import clinterp
+from clinterp.distortion import (
+    DistortionModel,
+    FitStats,
+    fit_distortion,
+    load_model,
+    scale_to_box,
+)
+from clinterp.errors import FitError, ModelFileError, OutsideDomainError
+
+LO = np.array([-250.0, -250.0, 50.0])
+HI = np.array([250.0, 250.0, 550.0])
+
+
+def warp(q: np.ndarray) -> np.ndarray:
+    """Truth as a function of the measured point: identity plus a smooth polynomial field (mm)
+    of degree <= 5 in each coordinate, like the field distortion of an EM tracker."""
+    s = (q - (LO + HI) / 2) / ((HI - LO) / 2)
+    x, y, z = s[..., 0], s[..., 1], s[..., 2]
+    d = np.stack([
+        1.5 * x * y + 0.8 * z**2 - 0.4 * x**3 * z**2 + 0.3,
+        -1.2 * x**2 + 0.6 * y * z**3 + 0.2 * x**5,
+        2.0 * z**2 * x + 0.5 * x * y * z - 0.3 * y**4 * z - 0.7,
+    ], axis=-1)
+    return q + d
+
+
+def sample(rng: np.random.Generator, n: int, lo=LO, hi=HI) -> np.ndarray:
+    return lo + (hi - lo) * rng.uniform(size=(n, 3))
+
+
+def bern_dense(deg: int, u: np.ndarray) -> np.ndarray:
+    u = np.asarray(u, dtype=np.float64)[..., None]
+    i = np.arange(deg + 1)
+    binom = np.array([math.comb(deg, j) for j in i], dtype=np.float64)
+    return binom * (1 - u) ** (deg - i) * u**i
+
+
+def row_kron(mats):
+    out = mats[0]
+    for m in mats[1:]:
+        out = np.einsum("si,sj->sij", out, m).reshape(out.shape[0], -1)
+    return out
+
+
+def dense_design(model: DistortionModel, q: np.ndarray) -> np.ndarray:
+    """The model's design matrix at q, built independently."""
+    if model.basis == "bernstein":
+        u = (q - model.box[0]) / (model.box[1] - model.box[0])
+        return row_kron([bern_dense(model.degree[a], u[:, a]) for a in range(3)])
+    return row_kron([si.BSpline.design_matrix(q[:, a], model.knots[a], model.degree[a],
+                                              extrapolate=True).toarray() for a in range(3)])
+
+
+@pytest.fixture(scope="module")
+def data():
+    rng = np.random.default_rng(7)
+    m = sample(rng, 3000)
+    return m, warp(m)
+
+
+@pytest.fixture(scope="module", params=["bernstein", "bspline"])
+def model(request, data):
+    m, t = data
+    kw = {"n_knots": 1} if request.param == "bspline" else {}
+    return fit_distortion(m, t, 5, basis=request.param, **kw)
+
+
+# --------------------------------------------------------------------------------------------
+# scale_to_box
+# --------------------------------------------------------------------------------------------
+
+
+def test_scale_to_box_maps_box_to_unit_cube():
+    pts = np.array([LO, HI, (LO + HI) / 2, LO + np.array([50.0, 100.0, 250.0])])
+    u = scale_to_box(pts, LO, HI)
+    assert np.allclose(u, [[0, 0, 0], [1, 1, 1], [0.5, 0.5, 0.5], [0.1, 0.2, 0.5]],
+                       rtol=0, atol=1e-15)
+    assert scale_to_box(pts.astype(np.float32), LO, HI).dtype == np.float32
+    assert np.allclose(scale_to_box([2.0, 3.0], 1.0, 5.0), [0.25, 0.5])
+
+
+@pytest.mark.parametrize(
+    "args,match",
+    [
+        ((np.zeros((4, 3)), [0, 0, 0], [1, 0, 1]), r"degenerate box on axis 1: need lo < hi"),
+        ((np.zeros((4, 3)), [0, 0], [1, 1]), r"lo must be a scalar or have shape \(3,\)"),
+        ((np.zeros((4, 3)), [0, 0, 0], [[1, 1, 1]]), r"hi must have 0 or 1 dimension"),
+        ((np.full((4, 3), np.nan), 0, 1), r"x must be finite"),
+        ((np.zeros((4, 3)), [0, np.nan, 0], 1), r"lo must be finite"),
+    ],
+)
+def test_scale_to_box_bad_arguments(args, match):
+    with pytest.raises(ValueError, match=match):
+        scale_to_box(*args)
+
+
+# --------------------------------------------------------------------------------------------
+# fitting a known warp
+# --------------------------------------------------------------------------------------------
+
+
+@pytest.mark.kernel
+def test_recovers_polynomial_distortion(model, backend):
+    rng = np.random.default_rng(11)
+    q = sample(rng, size(2000))
+    got = model.correct(q, backend=backend)
+    assert got.shape == q.shape and got.dtype == np.float64
+    assert np.max(np.abs(got - warp(q))) < 1e-9
+    assert model.stats.max_after_total < 1e-9
+    # batch shape is kept
+    q3 = q[:12].reshape(3, 4, 3)
+    assert np.array_equal(model(q3, backend=backend).reshape(12, 3),
+                          model.correct(q[:12], backend=backend))
+
+
+def test_model_contents(model, data):
+    m, _ = data
+    assert np.array_equal(model.box[0], m.min(axis=0))
+    assert np.array_equal(model.box[1], m.max(axis=0))
+    assert model.degree == (5, 5, 5)
+    if model.basis == "bernstein":
+        assert model.knots is None and model.coefficients.shape == (6, 6, 6, 3)
+    else:
+        assert model.coefficients.shape == (7, 7, 7, 3)
+        for a in range(3):
+            t = model.knots[a]
+            lo, hi = model.box[0][a], model.box[1][a]
+            assert np.allclose(t, np.r_[[lo] * 6, (lo + hi) / 2, [hi] * 6], rtol=0, atol=1e-12)
+    assert not model.coefficients.flags.writeable
+
+
+def test_correction_is_the_tensor_polynomial_on_the_stored_box(model):
+    """ERRATA 7: the stored box scales the points; c is the tensor coefficient array."""
+    q = sample(np.random.default_rng(3), 200, LO - 20, HI + 20)  # some outside: extrapolated
+    a = dense_design(model, q)
+    expect = a @ model.coefficients.reshape(-1, 3)
+    assert np.max(np.abs(model.correct(q, backend="numpy") - expect)) < 1e-9
+
+
+def test_lower_degree_per_axis(data):
+    m, _ = data
+    rng = np.random.default_rng(5)
+
+    def f(q):  # degree (3, 1, 2)
+        return np.c_[q[:, 0] ** 3 * 1e-5 + q[:, 1], q[:, 2] ** 2 * 1e-3 * q[:, 1] * 1e-2,
+                     q[:, 0] * q[:, 1] * q[:, 2] * 1e-4]
+
+    mod = fit_distortion(m, f(m), (3, 1, 2))
+    assert mod.coefficients.shape == (4, 2, 3, 3) and mod.stats.n_coefficients == 24
+    q = sample(rng, 300)
+    assert np.max(np.abs(mod.correct(q, backend="numpy") - f(q))) < 1e-9
+    # one degree short on x: the cubic term is not representable any more
+    short = fit_distortion(m, f(m), (2, 1, 2))
+    assert short.stats.rms_after[0] > 1e-3
+
+
+def test_noise_statistics_are_consistent_with_the_noise():
+    rng = np.random.default_rng(2026)
+    n, sigma, deg = 5000, 0.05, 4
+    m = sample(rng, n)
+    noise = rng.normal(scale=sigma, size=(n, 3))
+    mod = fit_distortion(m, warp(m) + noise, deg)
+    p = (deg + 1) ** 3
+    # residual variance of least squares: sigma^2 (n - p) / n per axis (chi-square, n-p dof);
+    # the RMS estimate has relative std ~ 1 / sqrt(2 (n - p)) ~ 1 %: allow 5 %
+    expect = sigma * math.sqrt((n - p) / n)
+    assert np.allclose(mod.stats.rms_after, expect, rtol=0.05)
+    assert mod.stats.rms_after_total == pytest.approx(expect * math.sqrt(3), rel=0.05)
+    # the model's error against the noiseless truth at new points: ~ sigma sqrt(p / n)
+    q = sample(rng, 4000)
+    err = mod.correct(q, backend="numpy") - warp(q)
+    rms = float(np.sqrt(np.mean(err**2)))
+    assert 0.5 * sigma * math.sqrt(p / n) < rms < 2.5 * sigma * math.sqrt(p / n)
+    # before: the distortion itself plus the noise
+    direct = np.sqrt(np.mean((warp(m) + noise - m) ** 2, axis=0))
+    assert np.allclose(mod.stats.rms_before, direct, rtol=1e-12)
+
+
+def test_fit_stats_match_a_direct_computation():
+    rng = np.random.default_rng(9)
+    m = sample(rng, 1500)
+    t = warp(m) + rng.normal(scale=0.2, size=m.shape)
+    mod = fit_distortion(m, t, 3, margin=0.05)
+    st = mod.stats
+    r_before = t - m
+    r_after = t - mod.correct(m, backend="numpy")
+    assert (st.n_samples, st.n_coefficients, st.rank) == (1500, 64, 64)
+    assert np.allclose(st.rms_before, np.sqrt((r_before**2).mean(axis=0)), rtol=1e-12)
+    assert np.allclose(st.max_before, np.abs(r_before).max(axis=0), rtol=1e-12)
+    assert st.rms_before_total == pytest.approx(
+        np.sqrt((np.linalg.norm(r_before, axis=1) ** 2).mean()), rel=1e-12)
+    assert st.max_before_total == pytest.approx(np.linalg.norm(r_before, axis=1).max(), rel=1e-12)
+    assert np.allclose(st.rms_after, np.sqrt((r_after**2).mean(axis=0)), rtol=1e-9)
+    assert np.allclose(st.max_after, np.abs(r_after).max(axis=0), rtol=1e-9)
+    assert st.rms_after_total == pytest.approx(
+        np.sqrt((np.linalg.norm(r_after, axis=1) ** 2).mean()), rel=1e-9)
+    assert st.max_after_total == pytest.approx(np.linalg.norm(r_after, axis=1).max(), rel=1e-9)
+    # condition number of the column-scaled design, computed independently
+    a = dense_design(mod, m)
+    assert st.condition == pytest.approx(np.linalg.cond(a / np.linalg.norm(a, axis=0)), rel=1e-6)
+    # the margin grew the box by 5 % of its extent on each side
+    ext = m.max(axis=0) - m.min(axis=0)
+    assert np.allclose(mod.box[0], m.min(axis=0) - 0.05 * ext)
+    assert np.allclose(mod.box[1], m.max(axis=0) + 0.05 * ext)
+    # and the fitted coefficients are the dense least-squares solution
+    ref, *_ = np.linalg.lstsq(a, t, rcond=None)
+    assert np.allclose(mod.coefficients.reshape(-1, 3), ref, rtol=0, atol=1e-8)
+
+
+def test_explicit_box_is_used_and_stored(data):
+    m, t = data
+    mod = fit_distortion(m, t, 5, box=(LO - 10, HI + 10))
+    assert np.array_equal(mod.box[0], LO - 10) and np.array_equal(mod.box[1], HI + 10)
+    q = sample(np.random.default_rng(1), 100)
+    assert np.max(np.abs(mod.correct(q, backend="numpy") - warp(q))) < 1e-9
+
+
+# --------------------------------------------------------------------------------------------
+# outside the box, float32
+# --------------------------------------------------------------------------------------------
+
+
+@pytest.mark.kernel
+def test_outside_modes(model, backend):
+    lo, hi = model.box
+    inside = sample(np.random.default_rng(4), 10, lo, hi)
+    out = np.array([lo - np.array([5.0, 0, 0]), hi + np.array([0, 0, 7.0])])
+    q = np.r_[inside[:4], out[:1], inside[4:], out[1:]]
+    is_out = np.zeros(len(q), bool)
+    is_out[[4, len(q) - 1]] = True
+    ext, n_out = model.correct(q, return_outside=True, backend=backend)
+    assert n_out == 2
+    assert np.max(np.abs(ext - warp(q))) < 1e-9  # the polynomial continues outside
+    nan = model.correct(q, outside="nan", backend=backend)
+    assert np.isnan(nan[is_out]).all() and np.array_equal(nan[~is_out], ext[~is_out])
+    clamp = model.correct(q, outside="clamp", backend=backend)
+    assert np.allclose(clamp, model.correct(np.clip(q, lo, hi), backend=backend), rtol=0,
+                       atol=1e-9)
+    with pytest.raises(OutsideDomainError, match=r"2 of 12 points are outside") as ei:
+        model.correct(q, outside="raise", backend=backend)
+    assert ei.value.count == 2 and ei.value.first_index == 4
+    _, n_in = model.correct(inside, outside="raise", return_outside=True, backend=backend)
+    assert n_in == 0
+
+
+@pytest.mark.kernel
+def test_float32_correction_within_derived_bound(model, backend):
+    q = sample(np.random.default_rng(8), size(5000)).astype(np.float32)
+    got = model.correct(q, backend=backend)
+    assert got.dtype == np.float32
+    expect = model.correct(q.astype(np.float64), backend="numpy")
+    lo, hi = model.box
+    n_int = 1 if model.basis == "bspline" else 0
+    # |coordinate| / knot spacing, the worst axis (see GROWTH["distortion_correct"])
+    ratio = float(np.max(np.maximum(np.abs(lo), np.abs(hi)) / ((hi - lo) / (n_int + 1))))
+    assert_close(got, expect, "distortion_correct", np.float32,
+                 scale=float(np.abs(model.coefficients).max()), degree=5, ratio=ratio)
+
+
+# --------------------------------------------------------------------------------------------
+# model files
+# --------------------------------------------------------------------------------------------
+
+
+@pytest.mark.kernel
+def test_save_load_round_trip_is_bit_identical(model, tmp_path, backend):
+    path = tmp_path / "model.clinterp"  # the name is kept as given
+    model.save(path)
+    assert path.exists() and not Path(str(path) + ".npz").exists()
+    loaded = load_model(path)
+    assert loaded.basis == model.basis and loaded.degree == model.degree
+    assert np.array_equal(loaded.box[0], model.box[0])
+    assert np.array_equal(loaded.box[1], model.box[1])
+    assert np.array_equal(loaded.coefficients, model.coefficients)
+    assert loaded.stats == model.stats
+    if model.knots is not None:
+        assert all(np.array_equal(a, b) for a, b in zip(loaded.knots, model.knots))
+    q = sample(np.random.default_rng(12), size(1000), LO - 30, HI + 30)
+    assert np.array_equal(loaded.correct(q, backend=backend), model.correct(q, backend=backend))
+    q32 = q.astype(np.float32)
+    assert np.array_equal(loaded.correct(q32, backend=backend),
+                          model.correct(q32, backend=backend))
+
+
+def test_model_file_layout(model, tmp_path):
+    path = tmp_path / "m.npz"
+    model.save(path)
+    with np.load(path, allow_pickle=False) as z:
+        assert sorted(z.files) == ["coefficients", "header"]
+        header = json.loads(str(z["header"]))
+        coef = z["coefficients"]
+    assert header["format"] == "clinterp-distortion-model"
+    assert header["format_version"] == 1
+    assert header["clinterp_version"] == clinterp.__version__
+    assert header["basis"] == model.basis and header["degree"] == [5, 5, 5]
+    assert header["box"] == {"lo": model.box[0].tolist(), "hi": model.box[1].tolist()}
+    assert header["coefficient_shape"] == list(model.coefficients.shape)
+    assert header["stats"]["n_coefficients"] == model.stats.n_coefficients
+    assert (header["knots"] is None) == (model.basis == "bernstein")
+    assert np.array_equal(coef, model.coefficients)
+
+
+def _rewrite(src: Path, dst: Path, edit_header=None, edit_coef=None, extra=None) -> Path:
+    with np.load(src, allow_pickle=False) as z:
+        header = json.loads(str(z["header"]))
+        coef = z["coefficients"]
+    if edit_header:
+        edit_header(header)
+    if edit_coef:
+        coef = edit_coef(coef)
+    arrays = {"header": np.array(json.dumps(header)), "coefficients": coef, **(extra or {})}
+    with open(dst, "wb") as fh:
+        np.savez(fh, **arrays)
+    return dst
+
+
+@pytest.fixture(scope="module")
+def saved(tmp_path_factory, data):
+    m, t = data
+    path = tmp_path_factory.mktemp("models") / "good.npz"
+    fit_distortion(m, t, 2, basis="bspline", n_knots=1).save(path)
+    return path
+
+
+def _set(key, value):
+    def f(h):
+        h[key] = value
+    return f
+
+
+def _drop(key):
+    def f(h):
+        del h[key]
+    return f
+
+
+@pytest.mark.parametrize(
+    "make,match",
+    [
+        (lambda p, d: _rewrite(p, d, _set("format_version", 2)),
+         r"format version 2 is newer than this clinterp supports \(1\)"),
+        (lambda p, d: _rewrite(p, d, _set("format_version", 0)), r"invalid format_version 0"),
+        (lambda p, d: _rewrite(p, d, _set("format", "other-model")),
+         r"not a clinterp distortion model \(format 'other-model'"),
+        (lambda p, d: _rewrite(p, d, _drop("box")), r"header lacks \['box'\]"),
+        (lambda p, d: _rewrite(p, d, _set("coefficient_shape", [3, 3, 3, 3])),
+         r"coefficients have shape \(4, 4, 4, 3\), header says \[3, 3, 3, 3\]"),
+        (lambda p, d: _rewrite(p, d, edit_coef=lambda c: c[:3].copy()),
+         r"coefficients have shape \(3, 4, 4, 3\), header says \[4, 4, 4, 3\]"),
+        (lambda p, d: _rewrite(p, d, edit_coef=lambda c: c + 1e-9),
+         r"do not match their checksum"),
+        (lambda p, d: _rewrite(p, d, edit_coef=lambda c: c.astype(np.float32)),
+         r"coefficients must be float64, got float32"),
+        (lambda p, d: _rewrite(p, d, _set("box", {"lo": [0, 0, 0], "hi": [1, 0, 1]})),
+         r"degenerate box on axis 1"),
+        (lambda p, d: _rewrite(p, d, _set("basis", "chebyshev")), r"basis must be one of"),
+        (lambda p, d: _rewrite(p, d, _set("knots", None)), r"needs knots"),
+        (lambda p, d: _rewrite(p, d, _set("knots", [[0, 1], [0, 1], [0, 1]])),
+         r"needs at least 2k\+2 = 6 knots"),
+        (lambda p, d: _rewrite(p, d, _set("stats", {"rank": 3})), r"stats fields: missing"),
+        (lambda p, d: _rewrite(p, d, extra={"evil": np.zeros(2)}),
+         r"unexpected members \['evil'\]"),
+    ],
+    ids=["newer-version", "bad-version", "foreign-format", "missing-field", "shape-header",
+         "shape-array", "checksum", "dtype", "degenerate-box", "basis",
+         "missing-knots", "bad-knots", "bad-stats", "extra-member"],
+)
+def test_bad_model_files(saved, tmp_path, make, match):
+    path = make(saved, tmp_path / "bad.npz")
+    with pytest.raises(ModelFileError, match=match) as ei:
+        load_model(path)
+    assert ei.value.path == str(path) and ei.value.reason
+
+
+def test_degree_inconsistent_with_coefficients(data, tmp_path):
+    m, t = data
+    good = tmp_path / "bern.npz"
+    fit_distortion(m, t, 3).save(good)
+    bad = _rewrite(good, tmp_path / "bad.npz", _set("degree", [3, 2, 3]))
+    with pytest.raises(ModelFileError, match=r"inconsistent or invalid contents: coefficients "
+                       r"must have shape \(4, 3, 4, 3\) for basis='bernstein'"):
+        load_model(bad)
+    bad = _rewrite(good, tmp_path / "bad2.npz", _set("degree", [3, 3]))
+    with pytest.raises(ModelFileError, match=r"degree must be a list of 3 ints"):
+        load_model(bad)
+
+
+def test_truncated_and_corrupted_files(saved, tmp_path):
+    raw = saved.read_bytes()
+    for cut in (10, len(raw) // 2, len(raw) - 30):
+        p = tmp_path / f"trunc{cut}.npz"
+        p.write_bytes(raw[:cut])
+        with pytest.raises(ModelFileError, match=r"truncated or corrupted|not a clinterp"):
+            load_model(p)
+    # flip bytes inside the stored coefficient data: the zip CRC catches it
+    with zipfile.ZipFile(saved) as zf:
+        info = zf.getinfo("coefficients.npy")
+    off = info.header_offset + 30 + len(info.filename) + len(info.extra) + 200
+    bad = bytearray(raw)
+    bad[off] ^= 0xFF
+    p = tmp_path / "flipped.npz"
+    p.write_bytes(bytes(bad))
+    with pytest.raises(ModelFileError, match=r"member 'coefficients' is corrupted"):
+        load_model(p)
+
+
+def test_foreign_files(tmp_path):
+    txt = tmp_path / "notes.txt"
+    txt.write_text("this is not a model\n")
+    with pytest.raises(ModelFileError, match=r"not an npz archive"):
+        load_model(txt)
+    other = tmp_path / "other.npz"
+    np.savez(other, a=np.arange(3))
+    with pytest.raises(ModelFileError, match=r"no 'header' member \(members: \['a'\]\)"):
+        load_model(other)
+    npy = tmp_path / "arr.npy"
+    np.save(npy, np.arange(3))
+    with pytest.raises(ModelFileError, match=r"a single .npy array"):
+        load_model(npy)
+    hdr = tmp_path / "hdr.npz"
+    np.savez(hdr, header=np.array("{not json"))
+    with pytest.raises(ModelFileError, match=r"header is not valid JSON"):
+        load_model(hdr)
+    hdr2 = tmp_path / "hdr2.npz"
+    np.savez(hdr2, header=np.arange(3))
+    with pytest.raises(ModelFileError, match=r"header must be a string"):
+        load_model(hdr2)
+    with pytest.raises(FileNotFoundError, match=r"does not exist"):
+        load_model(tmp_path / "missing.npz")
+
+
+# --------------------------------------------------------------------------------------------
+# bad arguments
+# --------------------------------------------------------------------------------------------
+
+
+def test_too_few_samples_for_the_degree():
+    m = sample(np.random.default_rng(0), 150)
+    with pytest.raises(FitError, match=r"underdetermined: 150 samples for 216 coefficients") as e:
+        fit_distortion(m, warp(m), 5)
+    assert e.value.n_samples == 150 and e.value.n_coefficients == 216
+
+
+def test_points_on_a_tilted_plane_are_rank_deficient():
+    rng = np.random.default_rng(0)
+    xy = rng.uniform(-100, 100, (2000, 2))
+    m = np.c_[xy, 0.3 * xy[:, 0] - 0.2 * xy[:, 1] + 300]
+    with pytest.raises(FitError, match=r"rank deficient.*rank \d+ < 216") as e:
+        fit_distortion(m, warp(m), 5)
+    assert e.value.rank < 216 and e.value.condition > 1e10
+
+
+def test_points_on_an_axis_plane_give_a_degenerate_box():
+    m = sample(np.random.default_rng(0), 500)
+    m[:, 2] = 120.0
+    with pytest.raises(ValueError, match=r"degenerate box: all measured points have z = 120.0"):
+        fit_distortion(m, m, 2)
+
+
+M = sample(np.random.default_rng(1), 400)
+
+
+@pytest.mark.parametrize(
+    "call,exc,match",
+    [
+        (lambda: fit_distortion(M[:, :2], M[:, :2]), ValueError,
+         r"measured must have shape \(n, 3\), got shape \(400, 2\)"),
+        (lambda: fit_distortion(M, M[:399]), ValueError,
+         r"truth must have the shape of measured \(400, 3\).*got shape \(399, 3\)"),
+        (lambda: fit_distortion(M, np.where(M > 500, np.nan, M)), ValueError,
+         r"truth must be finite"),
+        (lambda: fit_distortion(np.r_[M[:-1], [[np.inf, 0, 0]]], M), ValueError,
+         r"measured must be finite"),
+        (lambda: fit_distortion(M, M, -1), ValueError, r"degree must be in"),
+        (lambda: fit_distortion(M, M, (2, 2)), ValueError, r"degree must be an int or 3 ints"),
+        (lambda: fit_distortion(M, M, 2, basis="power"), ValueError, r"basis must be one of"),
+        (lambda: fit_distortion(M, M, 2, margin=-0.1), ValueError, r"margin must be a finite"),
+        (lambda: fit_distortion(M, M, 2, margin="a"), TypeError, r"margin must be a number"),
+        (lambda: fit_distortion(M, M, 2, margin=0.1, box=(LO, HI)), ValueError,
+         r"either box or margin"),
+        (lambda: fit_distortion(M, M, 2, box=(HI, LO)), ValueError, r"degenerate box on axis 0"),
+        (lambda: fit_distortion(M, M, 2, box=(LO[:2], HI[:2])), ValueError,
+         r"box lo and hi must have shape \(3,\)"),
+        (lambda: fit_distortion(M, M, 2, box=LO), ValueError, r"box must be a pair"),
+        (lambda: fit_distortion(M, M, 2, n_knots=2), ValueError,
+         r"n_knots is only used with basis='bspline'"),
+        (lambda: fit_distortion(M, M, 2, basis="bspline", n_knots=(1, 2)), ValueError,
+         r"n_knots must be an int or 3 ints"),
+        (lambda: fit_distortion(M, M, 2, basis="bspline", n_knots=-1), ValueError,
+         r"n_knots must be in"),
+    ],
+)
+def test_fit_distortion_bad_arguments(call, exc, match):
+    with pytest.raises(exc, match=match):
+        call()
+
+
+def test_correct_bad_arguments(model):
+    with pytest.raises(ValueError,
+                       match=r"points must have shape \(\.\.\., 3\), got shape \(5, 2\)"):
+        model.correct(np.zeros((5, 2)))
+    with pytest.raises(ValueError, match=r"outside must be one of"):
+        model.correct(np.zeros((5, 3)), outside="wrap")
+    with pytest.raises(ValueError, match=r"backend must be one of"):
+        model.correct(np.zeros((5, 3)), backend="cuda")
+    with pytest.raises(ValueError, match=r"points must be finite"):
+        model.correct(np.full((5, 3), np.nan))
+    with pytest.raises(TypeError, match=r"return_outside must be a bool"):
+        model.correct(np.zeros((5, 3)), return_outside="yes")
+
+
+def test_model_constructor_validates():
+    c = np.zeros((3, 3, 3, 3))
+    with pytest.raises(ValueError, match=r"coefficients must have shape \(3, 3, 2, 3\)"):
+        DistortionModel("bernstein", (2, 2, 1), (LO, HI), c)
+    with pytest.raises(ValueError, match=r"knots are only used with basis='bspline'"):
+        DistortionModel("bernstein", 2, (LO, HI), c, knots=(np.zeros(6),) * 3)
+    with pytest.raises(TypeError, match=r"stats must be a FitStats"):
+        DistortionModel("bernstein", 2, (LO, HI), c, stats={"rank": 1})
+    ok = DistortionModel("bernstein", 2, (LO, HI), c)
+    assert ok.stats is None and "DistortionModel(basis='bernstein'" in repr(ok)
+
+
+def test_fit_stats_dict_round_trip(model):
+    d = model.stats.to_dict()
+    assert json.loads(json.dumps(d)) == d
+    assert FitStats.from_dict(d) == model.stats
+    d["rms_after"] = [1.0, 2.0]
+    with pytest.raises(ValueError, match=r"stats.rms_after must be a list of 3 numbers"):
+        FitStats.from_dict(d)
