@@ -29,6 +29,15 @@ GROWTH["bezier"] = lambda degree: 1.5 * degree + 1.0
 # explicit sum over the basis (reference.bernstein_evaluate): each basis value is built with at
 # most 3N roundings as above, then the (N+1)-term dot product adds at most N: gamma_{4N}.
 GROWTH["bernstein_sum"] = lambda degree: 2.0 * degree + 1.0
+# de Boor (reference and kernels/bspline.cl), degree k, on the base interval. Each level is
+# d' = d0 + a (d1 - d0) with a = (x - t_j) / (t_{j+k+1-r} - t_j) in [0, 1] (t_j <= x <= the upper
+# knot), so all d stay within M = max|c| and earlier errors propagate with weight (1-a) + a = 1.
+# Local error of a level: a carries <= 3 roundings (two differences, one quotient), d1 - d0 and the
+# product one each (weighted by a|d1 - d0| <= 2M), the sum one (weighted by |d'| <= M):
+# <= (5 * 2 + 1) u M = 11 u M. k levels: 11 k u M; a derivative's coefficients (formed in float64
+# from the same inputs, rounded once) add u M. With u = eps/2: 5.5 k + 0.5 (+ 1 slack for the
+# second-order terms). Scale: max|c| of the evaluated (derivative) spline.
+GROWTH["bspline"] = lambda k: 5.5 * k + 1.5
 # N-linear on a rectilinear grid (reference.linear.grid_interpolate and kernels/grid.cl), N axes.
 # Per axis t = (x - a_i) / (a_{i+1} - a_i) (kernel: (x - a_i) * rh_i, rh_i rounded once): <= 3
 # roundings, |dt| <= 3u|t|. Level k: v = fl(1 - t) A + t B. With T = max(|t| + |1-t|) (1 inside
