@@ -31,6 +31,7 @@ _EXPORTS: dict[str, str] = {
     "fit_polynomial_1d": "fitting",
     "fit_tensor": "fitting",
     "fit_tensor_grid": "fitting",
+    "PowerPolynomial": "fitting",
     "scale_to_box": "distortion",
     "fit_distortion": "distortion",
     "DistortionModel": "distortion",
