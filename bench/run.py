@@ -787,6 +787,11 @@ def main(argv: Sequence[str] | None = None) -> int:
                     skip_numpy=args.no_numpy, skip_baselines=args.no_baselines,
                 )
                 rows.append(row)
+                if "e2e_pts_s" in row:
+                    progress(f"  kernel {row['kernel_pts_s'] / 1e6:.3g} Mpt/s, e2e "
+                             f"{row['e2e_pts_s'] / 1e6:.3g} Mpt/s, {row['status']}")
+                else:
+                    progress(f"  {row['status']}: {row['reason']}")
     tg = targets(rows)
     print(format_env(env, probe_d))
     print()
