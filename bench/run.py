@@ -455,7 +455,8 @@ def targets(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     """Check the issue's targets against measured rows.
 
     Each target is judged at n = 1e7 when that size was run, else at the largest size run
-    (then ``note`` says so: small sizes are not representative).
+    (then ``note`` says so: small sizes are not representative). Cases absent from ``rows``
+    get no target lines.
 
     Returns
     -------
@@ -474,8 +475,12 @@ def targets(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
 
     out: list[dict[str, Any]] = []
 
-    def add(name: str, want: float, value: float | None, r: dict[str, Any] | None, unit: str,
-            cmp: str = ">=") -> None:
+    run_cases = {r["case"] for r in rows}
+
+    def add(name: str, want: float, value: float | None, r: dict[str, Any] | None,
+            unit: str) -> None:
+        if name.split(" ", 1)[0] not in run_cases:  # case not selected: no target line
+            return
         ok = None if value is None or not math.isfinite(value) else bool(value >= want)
         note = "" if r is None or r["n"] == TARGET_N else f"at n={r['n']}, not 1e7"
         out.append({"type": "target", "target": name, "value": value, "want": want,

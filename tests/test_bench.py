@@ -266,6 +266,8 @@ def test_targets_judge_measured_rows() -> None:
         _row("tensor5", "float64", 10_000_000, 50e6, 60e6),
         _row("bezier5", "float32", 1_000_000, 400e6, 600e6),
         _row("trilinear", "float32", 10_000_000, 60e6, 61e6, baselines=rgi),
+        {"type": "result", "case": "bspline3", "dtype": "float32", "n": 10_000_000,
+         "status": "n/a", "reason": "not built"},
     ]
     tg = {t["target"]: t for t in bench_run.targets(rows)}
     assert tg["tensor5 f32 e2e"]["ok"] is True and tg["tensor5 f32 e2e"]["note"] == ""
@@ -278,6 +280,7 @@ def test_targets_judge_measured_rows() -> None:
     assert tg["trilinear f32 e2e / scipy RGI"]["value"] == pytest.approx(60.0)
     assert tg["trilinear f32 e2e / scipy RGI"]["ok"] is True
     assert tg["bspline3 f32 e2e"]["ok"] is None and tg["bspline3 f32 e2e"]["value"] is None
+    assert not any(k.startswith("bezier15") for k in tg)  # not run: no target lines
     text = bench_run.format_targets(list(tg.values()))
     assert "[PASS] tensor5 f32 e2e: 150.0 M" in text
     assert "[n/a ] bspline3 f32 e2e" in text
