@@ -109,7 +109,7 @@ def bezier_evaluate_cl(
         points_per_item=vw,
         stats=stats,
     )
-    return out.reshape(*x.shape, *vshape)
+    return out.reshape(x.shape + vshape)
 
 
 class Bezier:

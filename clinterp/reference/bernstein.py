@@ -296,7 +296,7 @@ def de_casteljau(c: ArrayLike, x: ArrayLike) -> np.ndarray:
             for j in range(n - k + 1):
                 b[j] = u * b[j] + v * b[j + 1]
         out[start : start + v.shape[0]] = b[0]
-    return out.reshape(*x.shape, *vshape)
+    return out.reshape(x.shape + vshape)
 
 
 def bezier_derivative_coefficients(c: ArrayLike, nu: int = 1) -> np.ndarray:
