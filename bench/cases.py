@@ -53,24 +53,78 @@ Evaluator = Callable[[np.ndarray], np.ndarray]
 
 
 def bspline_flops(k: int, d: int) -> int:
-    """Flops per point of de Boor's algorithm, degree ``k``, ``d`` components."""
+    """Flops per point of de Boor's algorithm.
+
+    Parameters
+    ----------
+    k : int
+        Degree.
+    d : int
+        Number of value components.
+
+    Returns
+    -------
+    int
+        ``3 k(k+1)/2 (1 + d)``.
+    """
     return 3 * k * (k + 1) // 2 * (1 + d)
 
 
 def bezier_flops(n: int, d: int) -> int:
-    """Flops per point of de Casteljau's algorithm, degree ``n``, ``d`` components."""
+    """Flops per point of de Casteljau's algorithm.
+
+    Parameters
+    ----------
+    n : int
+        Degree.
+    d : int
+        Number of value components.
+
+    Returns
+    -------
+    int
+        ``3 d n(n+1)/2``.
+    """
     return 3 * d * n * (n + 1) // 2
 
 
 def tensor_bernstein_flops(n: int, dim_in: int, dim_out: int) -> int:
-    """Flops per point of a tensor Bernstein polynomial contracted axis by axis."""
+    """Flops per point of a tensor Bernstein polynomial contracted axis by axis.
+
+    Parameters
+    ----------
+    n : int
+        Degree per axis.
+    dim_in : int
+        Number of input axes ``D``.
+    dim_out : int
+        Number of value components ``d``.
+
+    Returns
+    -------
+    int
+        ``D (3 + 2n + 3n(n-1)/2) + 2 d sum_{a=1..D} (n+1)^a``.
+    """
     basis = dim_in * (3 + 2 * n + 3 * n * (n - 1) // 2)
     contraction = 2 * dim_out * sum((n + 1) ** a for a in range(1, dim_in + 1))
     return basis + contraction
 
 
 def grid_flops(dim_in: int, dim_out: int) -> int:
-    """Flops per point of N-linear interpolation on a regular grid."""
+    """Flops per point of N-linear interpolation on a regular grid.
+
+    Parameters
+    ----------
+    dim_in : int
+        Number of grid axes ``D``.
+    dim_out : int
+        Number of value components ``d``.
+
+    Returns
+    -------
+    int
+        ``3 D + 3 d (2^D - 1)``.
+    """
     return 3 * dim_in + 3 * dim_out * (2**dim_in - 1)
 
 

@@ -84,7 +84,7 @@ class KernelClock:
         self._patched: list[tuple[Any, Any]] = []
 
     def reset(self) -> None:
-        """Zero the counters."""
+        """Zero the counters (between timed calls)."""
         self.kernel_s, self.launches, self.chunks = 0.0, 0, 0
 
     def __enter__(self) -> KernelClock:
@@ -545,7 +545,18 @@ def _n(n: int) -> str:
 
 
 def table_rows(rows: Sequence[dict[str, Any]]) -> list[list[str]]:
-    """The result table as lists of cells (the header first)."""
+    """The result table as lists of cells.
+
+    Parameters
+    ----------
+    rows : sequence of dict
+        Result rows from :func:`run_case`.
+
+    Returns
+    -------
+    list of list of str
+        The header (:data:`COLUMNS`) first, then one list per row.
+    """
     out = [list(COLUMNS)]
     for r in rows:
         num = r.get("numpy", {})
@@ -571,7 +582,18 @@ def table_rows(rows: Sequence[dict[str, Any]]) -> list[list[str]]:
 
 
 def format_table(rows: Sequence[dict[str, Any]]) -> str:
-    """Plain-text table (fixed-width columns) followed by the n/a and error reasons."""
+    """Plain-text table (fixed-width columns) followed by the n/a and error reasons.
+
+    Parameters
+    ----------
+    rows : sequence of dict
+        Result rows from :func:`run_case`.
+
+    Returns
+    -------
+    str
+        The table.
+    """
     cells = table_rows(rows)
     widths = [max(len(c[i]) for c in cells) for i in range(len(COLUMNS))]
     lines = ["  ".join(c.rjust(w) if i > 1 else c.ljust(w) for i, (c, w) in
@@ -602,7 +624,18 @@ def _notes(rows: Sequence[dict[str, Any]]) -> list[str]:
 
 
 def format_targets(tg: Sequence[dict[str, Any]]) -> str:
-    """The targets as text lines."""
+    """The targets as text lines.
+
+    Parameters
+    ----------
+    tg : sequence of dict
+        From :func:`targets`.
+
+    Returns
+    -------
+    str
+        One ``[PASS]``/``[FAIL]``/``[n/a ]`` line per target.
+    """
     lines = []
     for t in tg:
         if t["value"] is None:
@@ -618,7 +651,20 @@ def format_targets(tg: Sequence[dict[str, Any]]) -> str:
 
 
 def format_env(env: dict[str, Any], probe: dict[str, Any] | None) -> str:
-    """Environment and probe as ``key: value`` lines."""
+    """Environment and probe as ``key: value`` lines.
+
+    Parameters
+    ----------
+    env : dict
+        From :func:`environment`.
+    probe : dict or None
+        :meth:`bench.probe.ProbeResult.as_dict`, or None when the probe was skipped.
+
+    Returns
+    -------
+    str
+        The lines.
+    """
     lines = [f"{k}: {v}" for k, v in env.items() if k != "env"]
     if env.get("env"):
         lines.append("env: " + " ".join(f"{k}={v}" for k, v in env["env"].items()))
@@ -633,7 +679,17 @@ def format_env(env: dict[str, Any], probe: dict[str, Any] | None) -> str:
 def write_markdown(path: Path, env: dict[str, Any], probe: dict[str, Any] | None,
                    rows: Sequence[dict[str, Any]], tg: Sequence[dict[str, Any]],
                    argv: Sequence[str]) -> None:
-    """Write the results as Markdown (the format of ``bench/RESULTS.md``)."""
+    """Write the results as Markdown (the format of ``bench/RESULTS.md``).
+
+    Parameters
+    ----------
+    path : Path
+        File to (over)write.
+    env, probe, rows, tg
+        As for :func:`format_env`, :func:`format_table` and :func:`format_targets`.
+    argv : sequence of str
+        The command-line arguments, quoted in the header.
+    """
     cells = table_rows(rows)
     md = [
         "# clinterp benchmark results", "",
@@ -683,7 +739,13 @@ def _parse_sizes(text: str, parser: argparse.ArgumentParser) -> list[int]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of :func:`main`."""
+    """The argument parser of :func:`main`.
+
+    Returns
+    -------
+    argparse.ArgumentParser
+        With every option of the suite.
+    """
     p = argparse.ArgumentParser(
         prog="clinterp bench", description=__doc__.split("\n\n")[0],
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
