@@ -90,6 +90,7 @@ kernel void grid_eval(const int n,
             i = b;
         }
         t[k] = (xk - a[i]) * rh[coff + i];
+        t[k] = (xk == a[i + 1]) ? REAL(1) : t[k]; /* the last node exactly despite rounded rh */
         base += i * stride[k];
     }
     int off[NC];
