@@ -18,7 +18,7 @@ The scattered N-D design is the cookbook's: row ``s`` holds
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -50,13 +50,25 @@ class SolveInfo:
     condition: float
 
 
-def _solve(a: np.ndarray, y: np.ndarray, what: str = "fit") -> tuple[np.ndarray, SolveInfo]:
-    """Least-squares solution of ``a @ c ≈ y`` (``y`` of shape (n, p)) with rank checks.
+#: design rows per block: blocks of about this many bytes (float64) are formed at a time
+_BLOCK_BYTES = 64 << 20
 
-    Columns are scaled to unit norm, then ``a = Q R`` and ``R = U S V^T``; the solution is
+
+def _solve(a: np.ndarray, y: np.ndarray, what: str = "fit") -> tuple[np.ndarray, SolveInfo]:
+    """Least-squares solution of ``a @ c ≈ y`` (``y`` of shape (n, p)) with rank checks."""
+    return _solve_rows(lambda sl: a[sl], a.shape[0], a.shape[1], y, what)
+
+
+def _solve_rows(
+    rows: Callable[[slice], np.ndarray], n: int, m: int, y: np.ndarray, what: str
+) -> tuple[np.ndarray, SolveInfo]:
+    """Least squares for a design given by blocks of rows, ``rows(slice) -> (len, m)``.
+
+    Columns are scaled to unit norm (a first pass accumulates the norms), then the scaled design
+    is triangularised block by block (``[R; A_block] = Q' R'``, carrying ``Q^T y`` along: a
+    tall-skinny QR, so memory stays at one block), ``R = U S V^T``, and the solution is
     ``V S^-1 U^T Q^T y`` unscaled. Raises FitError when underdetermined or rank deficient.
     """
-    n, m = a.shape
     if n < m:
         raise FitError(
             f"{what} is underdetermined: {n} samples for {m} coefficients (need at least {m}, "
@@ -64,10 +76,26 @@ def _solve(a: np.ndarray, y: np.ndarray, what: str = "fit") -> tuple[np.ndarray,
             n_samples=n,
             n_coefficients=m,
         )
-    norms = np.sqrt(np.einsum("ij,ij->j", a, a))
-    safe = np.where(norms > 0, norms, 1.0)
-    a_s = a / safe
-    q, r = np.linalg.qr(a_s)
+    step = max(m, _BLOCK_BYTES // (8 * max(m, 1)))
+    blocks = [slice(i, min(i + step, n)) for i in range(0, n, step)]
+    if len(blocks) == 1:
+        a = rows(blocks[0])
+        norms = np.sqrt(np.einsum("ij,ij->j", a, a))
+        safe = np.where(norms > 0, norms, 1.0)
+        q, r = np.linalg.qr(a / safe)
+        qty = q.T @ y
+    else:
+        sq = np.zeros(m)
+        for sl in blocks:
+            a = rows(sl)
+            sq += np.einsum("ij,ij->j", a, a)
+        norms = np.sqrt(sq)
+        safe = np.where(norms > 0, norms, 1.0)
+        r = np.zeros((0, m))
+        qty = np.zeros((0, y.shape[1]))
+        for sl in blocks:
+            q, r = np.linalg.qr(np.vstack([r, rows(sl) / safe]))
+            qty = q.T @ np.vstack([qty, y[sl]])
     u, s, vt = np.linalg.svd(r)
     tol = s[0] * max(n, m) * _EPS if s.size else 0.0
     rank = int(np.count_nonzero(s > tol))
@@ -88,7 +116,7 @@ def _solve(a: np.ndarray, y: np.ndarray, what: str = "fit") -> tuple[np.ndarray,
             rank=rank,
             condition=cond,
         )
-    c = vt.T @ ((u.T @ (q.T @ y)) / s[:, None])
+    c = vt.T @ ((u.T @ qty) / s[:, None])
     c /= safe[:, None]
     return c, SolveInfo(n, m, rank, cond)
 
@@ -469,11 +497,20 @@ def tensor_fit(
     ks, is_spline = _basis_args(ndim, degrees, basis, t, k)
     blo, bhi = _box(lo, hi, xx.min(axis=0), xx.max(axis=0))
     knots = _knots(t, ks, blo, bhi) if is_spline else None
-    mats = [_axis_basis(basis, a, ks[a], xx[:, a], blo, bhi, knots) for a in range(ndim)]
-    design = _kron_rows(mats)
-    c, info = _solve(design, yy, what)
-    fitted = (design @ c).reshape((n, *vshape))
-    shape = tuple(m.shape[1] for m in mats)
+    shape = tuple(
+        (d + 1) if basis == "bernstein" else knots[a].size - d - 1  # type: ignore[index]
+        for a, d in enumerate(ks)
+    )
+    m_total = int(np.prod(shape))
+
+    def rows(sl: slice) -> np.ndarray:
+        return _kron_rows([_axis_basis(basis, a, ks[a], xx[sl, a], blo, bhi, knots)
+                           for a in range(ndim)])
+
+    c, info = _solve_rows(rows, n, m_total, yy, what)
+    step = max(1, _BLOCK_BYTES // (8 * m_total))
+    fitted = np.concatenate([rows(slice(i, i + step)) @ c for i in range(0, n, step)])
+    fitted = fitted.reshape((n, *vshape))
     return TensorFit(basis, c.reshape(shape + vshape), blo, bhi, ks, knots, info, fitted)
 
 

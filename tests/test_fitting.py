@@ -464,3 +464,22 @@ def test_tensor_fit_bad_arguments(call, exc, match):
 def test_power_polynomial_bad_domain():
     with pytest.raises(ValueError, match=r"domain must be \(lo, hi\) with lo < hi"):
         PowerPolynomial([1.0, 2.0], (1.0, 1.0))
+
+
+@pytest.mark.parametrize("basis", ["bernstein", "bspline"])
+def test_blocked_solve_equals_single_block(monkeypatch, basis):
+    """Large designs are triangularised block by block (tall-skinny QR): same answer."""
+    x = RNG.uniform(-1.0, 1.0, (1000, 3))
+    y = np.c_[np.exp(x[:, 0]) * x[:, 1], np.sin(3 * x[:, 2])]
+    kw = {"t": 1} if basis == "bspline" else {}
+    one = tensor_fit(x, y, 2, basis=basis, **kw)
+    import clinterp.fitting as fitting
+
+    monkeypatch.setattr(fitting, "_BLOCK_BYTES", 8 * 64 * 90)  # blocks of <= 90 rows
+    many = tensor_fit(x, y, 2, basis=basis, **kw)
+    assert rel_err(many.coefficients, one.coefficients) < 1e-11
+    assert np.allclose(many.fitted, one.fitted, rtol=0, atol=1e-11)
+    assert many.info.rank == one.info.rank
+    assert many.info.condition == pytest.approx(one.info.condition, rel=1e-9)
+    with pytest.raises(FitError, match=r"rank deficient"):
+        tensor_fit(np.c_[x[:, :2], x[:, 0]], y, 2, basis=basis, **kw)
