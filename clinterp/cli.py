@@ -307,8 +307,8 @@ def _cmd_fit(args: argparse.Namespace) -> int:
 def _overfit_advice(measured: np.ndarray, truth: np.ndarray, args: argparse.Namespace,
                     box: Any, cv: float, ratio: float) -> None:
     n = len(measured)
-    lines = [f"warning: the cross-validated RMS is {ratio:.1f} x the training RMS: degree "
-             f"{args.degree} over-fits these {n} samples"]
+    lines = [f"warning: the {args.folds}-fold cross-validated RMS is {ratio:.1f} x the training "
+             f"RMS: degree {args.degree} over-fits these {n} samples"]
     tried = []
     for d in range(args.degree - 1, max(0, args.degree - 4), -1):
         need = _n_coefficients(args.basis, d)
@@ -326,8 +326,10 @@ def _overfit_advice(measured: np.ndarray, truth: np.ndarray, args: argparse.Name
         lines.append(f"warning: by {args.folds}-fold CV, --degree {best_d} does better "
                      f"(CV RMS {_fmt(best_cv)} vs {_fmt(cv)}; {table})")
     else:
-        lines.append("warning: no lower degree does better by CV; more (well spread) samples "
-                     "would help")
+        table = ", ".join(f"degree {d}: {_fmt(c)}" for c, d in sorted(tried, key=lambda t: -t[1]))
+        lines.append("warning: no lower degree does better by CV"
+                     + (f" ({table})" if table else "")
+                     + "; more well-spread samples would make the fit more reliable")
     for line in lines:
         print(line, file=sys.stderr)
 
@@ -346,7 +348,7 @@ def _resolve_device(spec: str | None) -> Any:
 
 def _cmd_correct(args: argparse.Namespace) -> int:
     from .distortion import load_model
-    from .pointcloud import correct_file
+    from .pointcloud import correct_file, open_cloud
 
     output = args.output
     if output is None:
@@ -355,6 +357,11 @@ def _cmd_correct(args: argparse.Namespace) -> int:
         output = args.input
     device = _resolve_device(args.device)
     model = load_model(args.model)
+    with open_cloud(args.input, name="input") as reader:
+        dtype = reader.dtype
+    # build the kernel before the clock starts, so the throughput is the steady state
+    centre = (model.box[0] + model.box[1]) / 2
+    model.correct(centre[None, :].astype(dtype), device=device)
     res = correct_file(model, args.input, output, chunk=args.chunk, outside=args.outside,
                        device=device, in_place=args.in_place)
     n = res.n_points

@@ -1,0 +1,324 @@
+"""The ``clinterp`` command, run for real (``python -m clinterp.cli`` and the console script).
+
+Oracles: the library called in-process on the same files (``fit_distortion``, ``load_model``,
+``DistortionModel.correct``, ``clinterp.devices``), the format libraries reading the outputs, and
+residuals recomputed here with numpy.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import size
+from plyfile import PlyData, PlyElement
+
+import clinterp
+from clinterp import cli
+
+pytestmark = pytest.mark.kernel  # the commands run the OpenCL kernels (fit: correct() checks)
+
+ENV = {**os.environ, "PYTHONWARNINGS": "ignore"}
+ENV.pop("CLINTERP_DEBUG", None)
+
+
+def run(*args: str, cwd: Path | None = None, script: bool = False) -> subprocess.CompletedProcess:
+    exe = [str(Path(sys.executable).parent / "clinterp")] if script else [
+        sys.executable, "-m", "clinterp.cli"]
+    return subprocess.run([*exe, *map(str, args)], capture_output=True, text=True, cwd=cwd,
+                          env=ENV, timeout=300)
+
+
+def assert_user_error(r: subprocess.CompletedProcess, pattern: str) -> None:
+    """Non-zero exit, one clear line on stderr matching ``pattern``, no traceback."""
+    assert r.returncode != 0, r.stdout
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1, r.stderr
+    assert "Traceback" not in r.stderr
+    assert re.search(pattern, lines[0]), lines[0]
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """Calibration files: measured (csv with header) and truth (npy), 400 samples."""
+    d = tmp_path_factory.mktemp("cli")
+    rng = np.random.default_rng(7)
+    truth = rng.uniform(cli.DEMO_BOX[0], cli.DEMO_BOX[1], (400, 3))
+    measured = cli.synthetic_warp(truth) + rng.normal(0, 0.05, truth.shape)
+    (d / "measured.csv").write_text(
+        "x,y,z\n" + "".join(f"{a!r},{b!r},{c!r}\n" for a, b, c in measured.tolist()))
+    np.save(d / "truth.npy", truth)
+    return {"dir": d, "measured": d / "measured.csv", "truth": d / "truth.npy"}
+
+
+@pytest.fixture(scope="module")
+def model_file(data: dict[str, Path]) -> Path:
+    out = data["dir"] / "model.npz"
+    r = run("fit", data["measured"], data["truth"], "-o", out, "--degree", "3", "--folds", "0")
+    assert r.returncode == 0, r.stderr
+    return out
+
+
+# ----------------------------------------------------------------------------------- help
+
+
+@pytest.mark.parametrize("cmd", ["fit", "correct", "devices", "demo", "bench"])
+def test_help_for_every_command(cmd: str) -> None:
+    r = run(cmd, "--help")
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.startswith(f"usage: clinterp {cmd}")
+    assert r.stderr == ""
+
+
+def test_top_level_help_version_and_usage_errors() -> None:
+    r = run("--help", script=True)  # the installed console script
+    assert r.returncode == 0
+    assert all(c in r.stdout for c in ("fit", "correct", "devices", "demo", "bench"))
+    r = run("--version")
+    assert r.returncode == 0 and r.stdout.strip() == f"clinterp {clinterp.__version__}"
+    r = run()
+    assert r.returncode == 2 and "required: COMMAND" in r.stderr
+    r = run("frobnicate")
+    assert r.returncode == 2 and "invalid choice: 'frobnicate'" in r.stderr
+    r = run("demo", "--points", "-5")
+    assert r.returncode == 2 and "expected a positive integer, got '-5'" in r.stderr
+
+
+# ------------------------------------------------------------------------------------ fit
+
+
+def test_fit_report_and_model(data: dict[str, Path], tmp_path: Path) -> None:
+    out = tmp_path / "m.npz"
+    r = run("fit", data["measured"], data["truth"], "-o", out, "--degree", "3", "--folds", "4")
+    assert r.returncode == 0, r.stderr
+    measured = np.loadtxt(data["measured"], delimiter=",", skiprows=1)
+    truth = np.load(data["truth"])
+    ref = clinterp.fit_distortion(measured, truth, 3)
+    got = clinterp.load_model(out)
+    np.testing.assert_allclose(got.coefficients, ref.coefficients, rtol=0, atol=1e-9)
+    text = r.stdout
+    assert "400 samples" in text and "64 coefficients per axis" in text
+    assert f"condition number {ref.stats.condition:.3g}" in text
+    # before/after rows: RMS, max and per-axis RMS, recomputed here
+    for label, res in (("before", truth - measured), ("after", truth - ref.correct(measured))):
+        row = next(ln for ln in text.splitlines() if ln.strip().startswith(label))
+        nums = [float(v) for v in row.split(")")[1].split()]
+        length = np.linalg.norm(res, axis=1)
+        expect = [np.sqrt((length**2).mean()), length.max(), *np.sqrt((res**2).mean(axis=0))]
+        np.testing.assert_allclose(nums, expect, rtol=1e-3)
+    m = re.search(r"4-fold cross-validated RMS: ([0-9.e+-]+) \(([0-9.]+) x", text)
+    assert m, text
+    cv = float(m.group(1))
+    # independent CV: the same folds, fitted with the library
+    perm = np.random.default_rng(0).permutation(400)
+    sq = 0.0
+    for test in np.array_split(perm, 4):
+        train = np.setdiff1d(perm, test)
+        mm = clinterp.fit_distortion(measured[train], truth[train], 3, box=ref.box)
+        sq += ((truth[test] - mm.correct(measured[test])) ** 2).sum()
+    assert cv == pytest.approx(np.sqrt(sq / 400), rel=1e-3)
+    # the over-fitting warning appears exactly when CV is much worse than training
+    ratio = float(m.group(2))
+    assert ("over-fits" in r.stderr) == (ratio > cli.OVERFIT_RATIO), r.stderr
+
+
+def test_fit_warns_about_overfitting(data: dict[str, Path], tmp_path: Path) -> None:
+    measured = np.loadtxt(data["measured"], delimiter=",", skiprows=1)[:200]
+    truth = np.load(data["truth"])[:200]
+    np.save(tmp_path / "m.npy", measured)
+    np.save(tmp_path / "t.npy", truth)
+    r = run("fit", tmp_path / "m.npy", tmp_path / "t.npy", "-o", tmp_path / "x.npz",
+            "--degree", "4")
+    assert r.returncode == 0, r.stderr
+    assert "over-fits these 200 samples" in r.stderr
+    m = re.search(r"--degree (\d) does better \(CV RMS ([0-9.e+-]+) vs ([0-9.e+-]+)", r.stderr)
+    assert m, r.stderr
+    assert int(m.group(1)) < 4 and float(m.group(2)) < float(m.group(3))
+    assert (tmp_path / "x.npz").exists()
+
+
+def test_fit_plot(data: dict[str, Path], tmp_path: Path) -> None:
+    import matplotlib.image as mpimg
+
+    png = tmp_path / "fit.png"
+    r = run("fit", data["measured"], data["truth"], "-o", tmp_path / "m.npz", "--degree", "2",
+            "--folds", "0", "--plot", png)
+    assert r.returncode == 0, r.stderr
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    img = mpimg.imread(png)
+    assert img.shape[0] >= 800 and img.shape[1] >= 1000
+    assert img[..., :3].std() > 0.05  # not a blank canvas
+
+
+def test_fit_bspline(data: dict[str, Path], tmp_path: Path) -> None:
+    r = run("fit", data["measured"], data["truth"], "-o", tmp_path / "b.npz", "--basis",
+            "bspline", "--degree", "2", "--margin", "0.01", "--folds", "0")
+    assert r.returncode == 0, r.stderr
+    m = clinterp.load_model(tmp_path / "b.npz")
+    assert m.basis == "bspline" and m.degree == (2, 2, 2)
+    assert "125 coefficients per axis" in r.stdout
+
+
+def test_fit_bad_input(data: dict[str, Path], tmp_path: Path) -> None:
+    truth = np.load(data["truth"])
+    out = tmp_path / "m.npz"
+    np.save(tmp_path / "short.npy", truth[:399])
+    assert_user_error(run("fit", data["measured"], tmp_path / "short.npy", "-o", out),
+                      r"^clinterp fit: error: MEASURED has 400 points but TRUTH has 399")
+    assert_user_error(run("fit", data["measured"], data["truth"], "-o", out, "--degree", "7"),
+                      r"too few samples for degree 7 \(bernstein\): 400 samples, but the model "
+                      r"has 512 coefficients per axis")
+    assert_user_error(run("fit", tmp_path / "nope.csv", data["truth"], "-o", out),
+                      r"MEASURED '.*nope.csv' does not exist")
+    bad = truth.copy()
+    bad[[5, 9]] = np.nan
+    np.save(tmp_path / "nan.npy", bad)
+    assert_user_error(run("fit", data["measured"], tmp_path / "nan.npy", "-o", out),
+                      r"2 point\(s\) with NaN or infinite coordinates, the first at row 5")
+    np.save(tmp_path / "two.npy", truth[:, :2])
+    assert_user_error(run("fit", data["measured"], tmp_path / "two.npy", "-o", out),
+                      r"expected an \(N, 3\) array of x y z, got shape \(400, 2\)")
+    (tmp_path / "pts.obj").write_text("v 1 2 3\n")
+    assert_user_error(run("fit", tmp_path / "pts.obj", data["truth"], "-o", out),
+                      r"MEASURED .*unknown point-cloud format '.obj'")
+    assert_user_error(run("fit", data["measured"], data["truth"], "-o", out, "--folds", "1"),
+                      r"--folds must be >= 2")
+    assert_user_error(run("fit", data["measured"], data["truth"], "-o", tmp_path / "no" / "m"),
+                      r"-o MODEL directory '.*no' does not exist")
+    flat = truth.copy()
+    flat[:, 2] = 100.0
+    np.save(tmp_path / "flat.npy", flat)
+    assert_user_error(run("fit", tmp_path / "flat.npy", data["truth"], "-o", out, "--degree",
+                          "2"), r"degenerate box")
+    assert not out.exists()
+
+
+# -------------------------------------------------------------------------------- correct
+
+
+def _ply_with_colors(path: Path, xyz: np.ndarray) -> None:
+    v = np.empty(len(xyz), dtype=[("x", "f8"), ("y", "f8"), ("z", "f8"), ("red", "u1"),
+                                  ("quality", "f4")])
+    v["x"], v["y"], v["z"] = xyz.T
+    v["red"] = np.arange(len(xyz)) % 256
+    v["quality"] = np.linspace(0, 1, len(xyz))
+    PlyData([PlyElement.describe(v, "vertex")]).write(str(path))
+
+
+def test_correct_ply_and_formats(model_file: Path, tmp_path: Path) -> None:
+    n = size(3000, 50)
+    rng = np.random.default_rng(3)
+    xyz = cli.synthetic_warp(rng.uniform(cli.DEMO_BOX[0], cli.DEMO_BOX[1], (n, 3)))
+    xyz[0] = cli.DEMO_BOX[1] + 50.0  # one point outside the box
+    src = tmp_path / "scan.ply"
+    _ply_with_colors(src, xyz)
+    r = run("correct", "-m", model_file, src, tmp_path / "out.ply", "--chunk", size(700, 16))
+    assert r.returncode == 0, r.stderr
+    model = clinterp.load_model(model_file)
+    expect = model.correct(xyz)
+    after = PlyData.read(str(tmp_path / "out.ply"))["vertex"].data
+    np.testing.assert_array_equal(np.stack([after["x"], after["y"], after["z"]], 1), expect)
+    np.testing.assert_array_equal(after["red"], np.arange(n) % 256)
+    assert f"corrected {n:,} points" in r.stdout
+    lo, hi = model.box
+    n_out = int(((xyz < lo) | (xyz > hi)).any(axis=1).sum())  # closed box
+    assert n_out >= 1
+    assert f"outside the model's box: {n_out:,} (" in r.stdout
+    assert re.search(r"[0-9.]+ Mpoints/s end to end", r.stdout)
+    # another format, chosen by OUTPUT's extension
+    r = run("correct", "-m", model_file, src, tmp_path / "out.csv")
+    assert r.returncode == 0, r.stderr
+    np.testing.assert_array_equal(np.loadtxt(tmp_path / "out.csv", delimiter=",", skiprows=1),
+                                  expect)
+    # --outside nan
+    r = run("correct", "-m", model_file, src, tmp_path / "nan.npy", "--outside", "nan")
+    got = np.load(tmp_path / "nan.npy")
+    out = ((xyz < lo) | (xyz > hi)).any(axis=1)
+    assert np.isnan(got[out]).all() and np.isfinite(got[~out]).all()
+
+
+def test_correct_in_place_and_same_file(model_file: Path, tmp_path: Path) -> None:
+    rng = np.random.default_rng(4)
+    xyz = cli.synthetic_warp(rng.uniform([-100, -100, 200], [100, 100, 400], (200, 3)))
+    f = tmp_path / "a.npy"
+    np.save(f, xyz)
+    assert_user_error(run("correct", "-m", model_file, f, f),
+                      r"is the input file; pass in_place=True \(--in-place\)")
+    assert_user_error(run("correct", "-m", model_file, f),
+                      r"OUTPUT is required \(or pass --in-place")
+    np.testing.assert_array_equal(np.load(f), xyz)
+    r = run("correct", "-m", model_file, f, "--in-place")
+    assert r.returncode == 0, r.stderr
+    np.testing.assert_array_equal(np.load(f), clinterp.load_model(model_file).correct(xyz))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.npy"]
+
+
+def test_correct_bad_input(model_file: Path, tmp_path: Path) -> None:
+    xyz = np.random.default_rng(5).uniform([-100, -100, 200], [100, 100, 400], (30, 3))
+    src = tmp_path / "a.csv"
+    src.write_text("".join(f"{a},{b},{c}\n" for a, b, c in xyz.tolist()))
+    out = tmp_path / "out.ply"
+    assert_user_error(run("correct", "-m", tmp_path / "none.npz", src, out),
+                      r"model file .*none.npz does not exist")
+    (tmp_path / "bad.npz").write_bytes(b"PK\x03\x04 truncated")
+    assert_user_error(run("correct", "-m", tmp_path / "bad.npz", src, out),
+                      r"cannot load model .*bad.npz")
+    assert_user_error(run("correct", "-m", model_file, tmp_path / "missing.ply", out),
+                      r"input '.*missing.ply' does not exist")
+    assert_user_error(run("correct", "-m", model_file, src, tmp_path / "out.vtk"),
+                      r"output .*unknown point-cloud format '.vtk'")
+    (tmp_path / "ragged.csv").write_text("1,2,3\n4,5,6\n7,8\n")
+    assert_user_error(run("correct", "-m", model_file, tmp_path / "ragged.csv", out),
+                      r"line 3 has 2 columns, expected 3")
+    (tmp_path / "inf.txt").write_text("1 2 3\n4 inf 6\nnan 1 1\n")
+    assert_user_error(run("correct", "-m", model_file, tmp_path / "inf.txt", out),
+                      r"2 point\(s\) with NaN or infinite coordinates, the first at row 1 "
+                      r"\(line 2\)")
+    far = tmp_path / "far.npy"
+    np.save(far, np.vstack([xyz, [[1e4, 0, 0]]]))
+    assert_user_error(run("correct", "-m", model_file, far, out, "--outside", "raise"),
+                      r"1 point\(s\) .* outside the model's box, the first at row 30")
+    assert_user_error(run("correct", "-m", model_file, src, out, "--device", "no-such-dev"),
+                      r"no OpenCL device matches 'no-such-dev'")
+    assert not out.exists()
+    assert not [p for p in tmp_path.iterdir() if ".part" in p.name]
+
+
+# ----------------------------------------------------------------- devices, demo, bench
+
+
+def test_devices() -> None:
+    r = run("devices")
+    assert r.returncode == 0, r.stderr
+    lines = r.stdout.splitlines()
+    assert lines[:-1] == [str(d) for d in clinterp.devices()]
+    assert lines[-1].startswith("default: ")
+
+
+def test_demo_small() -> None:
+    r = run("demo", "--points", size(30000, 300), "--degree", "3", "--samples", "500")
+    assert r.returncode == 0, r.stderr
+    text = r.stdout
+    assert re.search(r"corrected 30,000|corrected 300 ", text)
+    assert re.search(r"[0-9.]+ Mpoints/s \([0-9.e+]+ points/s\)", text)
+    before = float(re.search(r"before \(measured\)\s+([0-9.]+)", text).group(1))
+    after = float(re.search(r"after \(corrected\)\s+([0-9.]+)", text).group(1))
+    floor = float(re.search(r"noise floor\s+([0-9.]+)", text).group(1))
+    assert before > 1.0 and after < before / 10 and after >= floor * 0.8
+
+
+def test_bench_forwarding_and_missing(monkeypatch: pytest.MonkeyPatch, tmp_path: Path,
+                                      capsys: pytest.CaptureFixture) -> None:
+    r = run("bench", "--list")
+    assert r.returncode == 0, r.stderr
+    assert "tensor5" in r.stdout
+    monkeypatch.setattr(cli, "_bench_path", lambda: tmp_path / "bench" / "run.py")
+    assert cli.main(["bench", "--list"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1
+    assert "the benchmark suite is not available in this installation" in err[0]
