@@ -550,3 +550,15 @@ def test_fit_stats_dict_round_trip(model):
     d["rms_after"] = [1.0, 2.0]
     with pytest.raises(ValueError, match=r"stats.rms_after must be a list of 3 numbers"):
         FitStats.from_dict(d)
+
+
+@pytest.mark.slow
+@pytest.mark.kernel
+def test_million_points(model):
+    """1e6 points through the kernels (chunked): the known warp is recovered everywhere."""
+    rng = np.random.default_rng(99)
+    q = sample(rng, size(10**6))
+    got, n_out = model.correct(q, return_outside=True, chunk=size(1 << 18, 16))
+    assert got.shape == q.shape and n_out == int(
+        np.count_nonzero(((q < model.box[0]) | (q > model.box[1])).any(axis=1)))
+    assert np.max(np.abs(got - warp(q))) < 1e-9
