@@ -27,13 +27,16 @@ float64.
 
 Memory bound
 ------------
-:func:`correct_file` holds one chunk at a time: the input window, a float64 (or float32) copy of
-its coordinates, the corrected coordinates, the model's working arrays and the output records.
-With ``chunk`` points per chunk that is about ``chunk * (6 * 24 + 2 * record_size)`` bytes (about
-170 MB for the default ``chunk = 2**20`` float64 points) on top of the interpreter, numpy, pyopencl
-and the OpenCL runtime, independent of the file size. Text formats add the parsed lines of one
-chunk (about 0.5 kB per point). Output is written to a temporary file next to the target and
-renamed over it at the end, so an interrupted or failed run leaves no partial output.
+:func:`correct_file` holds one chunk at a time: the input window, a copy of its coordinates, the
+corrected coordinates, the model's working arrays and the output records. With ``chunk`` points
+per chunk that is at most about ``192 * chunk`` bytes for float64 points (``3 * 8`` bytes per
+array, up to 8 such arrays; 192 MiB for the default ``chunk = 2**20``) on top of the
+interpreter, numpy, pyopencl and the OpenCL runtime (about 90-130 MiB with PoCL), independent of
+the file size. Measured (tests/test_pointcloud.py, slow): a 5e7-point float64 ``.npy``
+(1144 MiB in, 1144 MiB out) is corrected with a peak RSS of 336 MiB at the default chunk. Text
+formats add the parsed lines of one chunk (about 0.5 kB per point). Output is written to a
+temporary file next to the target and renamed over it at the end, so an interrupted or failed
+run leaves no partial output.
 """
 
 from __future__ import annotations

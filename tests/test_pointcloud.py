@@ -566,7 +566,9 @@ def test_bounded_memory_on_large_npy(tmp_path: Path) -> None:
     print(f"\n5e7-point npy ({size_mib:.0f} MiB): peak RSS {peak_mib:.0f} MiB, "
           f"{float(secs):.1f} s, {float(rate) / 1e6:.2f} Mpoints/s")
     assert before <= peak_mib * 1024
-    assert peak_mib < 700, f"peak RSS {peak_mib:.0f} MiB is not bounded by the chunk"
+    # the documented bound: ~130 MiB of runtime (256 allowed) + 192 bytes per chunk point
+    bound_mib = 256 + 192 * chunk / 2**20
+    assert peak_mib < bound_mib, f"peak RSS {peak_mib:.0f} MiB > bound {bound_mib:.0f} MiB"
     got = np.load(tmp_path / "out.npy", mmap_mode="r")
     assert got.shape == (n, 3)
     assert np.isfinite(got[-1000:]).all()
