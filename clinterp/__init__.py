@@ -37,6 +37,11 @@ _EXPORTS: dict[str, str] = {
     "DistortionModel": "distortion",
     "FitStats": "distortion",
     "load_model": "distortion",
+    # point-cloud files
+    "open_cloud": "pointcloud",
+    "read_points": "pointcloud",
+    "write_points": "pointcloud",
+    "correct_file": "pointcloud",
     # engine
     "devices": "engine",
     "DeviceInfo": "engine",
