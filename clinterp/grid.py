@@ -233,8 +233,8 @@ class GridInterpolator:
     >>> from clinterp import GridInterpolator
     >>> ax = [np.linspace(0, 1, 5), np.array([0.0, 0.5, 2.0])]
     >>> f = GridInterpolator(ax, ax[0][:, None] + 10 * ax[1][None, :], backend="numpy")
-    >>> float(f([0.3, 1.0]))
-    10.3
+    >>> round(float(f([0.25, 1.0])), 12)
+    10.25
     """
 
     def __init__(

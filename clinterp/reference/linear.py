@@ -32,7 +32,6 @@ __all__ = [
     "line_parameter",
     "nlinear_interpolate",
     "outside_mask",
-    "real_dtype",
 ]
 
 
