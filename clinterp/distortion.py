@@ -600,7 +600,7 @@ def load_model(path: str | os.PathLike[str]) -> DistortionModel:
             try:
                 arrays[name] = archive[name]
             except (zipfile.BadZipFile, ValueError, OSError, EOFError, KeyError) as exc:
-                raise fail(f"member {name!r} is corrupted or truncated "
+                raise fail(f"member {name!r} is corrupted, truncated or not a plain array "
                            f"({type(exc).__name__}: {exc})") from None
     raw = arrays["header"]
     if raw.dtype.kind != "U" or raw.ndim != 0:
@@ -633,9 +633,11 @@ def load_model(path: str | os.PathLike[str]) -> DistortionModel:
     shape = header["coefficient_shape"]
     if list(coef.shape) != shape:
         raise fail(f"coefficients have shape {coef.shape}, header says {shape}")
-    if coef.dtype != np.float64 or header["coefficient_dtype"] != "float64":
+    if (coef.dtype.kind != "f" or coef.dtype.itemsize != 8
+            or header["coefficient_dtype"] != "float64"):
         raise fail(f"coefficients must be float64, got {coef.dtype} "
                    f"(header: {header['coefficient_dtype']!r})")
+    coef = coef.astype(np.float64)  # native byte order (files from big-endian machines)
     if _sha(coef) != header["coefficients_sha256"]:
         raise fail("coefficients do not match their checksum (corrupted)")
     box = header["box"]

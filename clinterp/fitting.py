@@ -370,9 +370,11 @@ def fit_polynomial_1d(
     Returns
     -------
     PowerPolynomial or TensorBernstein or BSpline
-        ``power``: a :class:`PowerPolynomial` on ``(lo, hi)``; ``bernstein``: a
-        :class:`~clinterp.TensorBernstein` with one axis on ``[lo, hi]``; ``bspline``: a
-        :class:`~clinterp.BSpline` with knots ``t``. Coefficients are float64.
+        ``power``: a :class:`PowerPolynomial` on ``(lo, hi)``, called as ``p(x)``;
+        ``bernstein``: a :class:`~clinterp.TensorBernstein` with one axis on ``[lo, hi]``, called
+        with points of shape ``(..., 1)`` (``p(x[:, None])``); ``bspline``: a
+        :class:`~clinterp.BSpline` with knots ``t``, called as ``s(x)``. Coefficients are
+        float64 (the fit is computed in float64 whatever the input dtype).
 
     Raises
     ------

@@ -562,3 +562,10 @@ def test_million_points(model):
     assert got.shape == q.shape and n_out == int(
         np.count_nonzero(((q < model.box[0]) | (q > model.box[1])).any(axis=1)))
     assert np.max(np.abs(got - warp(q))) < 1e-9
+
+
+def test_big_endian_coefficients_load(saved, tmp_path):
+    """A file written on a big-endian machine (>f8 coefficients) loads to the same model."""
+    be = _rewrite(saved, tmp_path / "be.npz", edit_coef=lambda c: c.astype(">f8"))
+    a, b = load_model(saved), load_model(be)
+    assert b.coefficients.dtype == np.float64 and np.array_equal(a.coefficients, b.coefficients)
