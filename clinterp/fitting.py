@@ -128,6 +128,16 @@ def _pinv_info(b: np.ndarray, what: str) -> tuple[np.ndarray, SolveInfo, np.ndar
     return pinv, info, np.sqrt(np.einsum("ij,ij->j", b, b))
 
 
+def _rank_cond(b: np.ndarray) -> tuple[int, float]:
+    """Numerical rank and condition number of ``b`` with unit-norm columns (as :func:`_solve`)."""
+    norms = np.sqrt(np.einsum("ij,ij->j", b, b))
+    s = np.linalg.svd(b / np.where(norms > 0, norms, 1.0), compute_uv=False)
+    if b.shape[0] < b.shape[1]:  # a wide matrix: the missing singular values are zero
+        s = np.r_[s, np.zeros(b.shape[1] - b.shape[0])]
+    rank = int(np.count_nonzero(s > s[0] * max(b.shape) * _EPS))
+    return rank, float(s[0] / s[-1]) if s[-1] > 0 else float("inf")
+
+
 def _kron_rows(mats: Sequence[np.ndarray]) -> np.ndarray:
     """Row-wise Kronecker product: ``out[s, (i1, ..., iN)] = prod_a mats[a][s, i_a]`` (C order)."""
     out = mats[0]
@@ -187,8 +197,22 @@ def _box(
 
 
 def uniform_clamped_knots(lo: float, hi: float, k: int, n_interior: int) -> np.ndarray:
-    """Clamped knot vector on ``[lo, hi]``: ``k+1`` copies of each end, ``n_interior`` uniform
-    interior knots; ``n_interior + k + 1`` basis functions.
+    """Uniform clamped knot vector on ``[lo, hi]``.
+
+    Parameters
+    ----------
+    lo, hi : float
+        The base interval, ``lo < hi``.
+    k : int
+        Spline degree.
+    n_interior : int
+        Number of uniformly spaced interior knots.
+
+    Returns
+    -------
+    ndarray, shape (n_interior + 2k + 2,)
+        ``k+1`` copies of each end and the interior knots: ``n_interior + k + 1`` basis
+        functions.
     """
     inner = np.linspace(lo, hi, n_interior + 2)[1:-1]
     return np.concatenate([np.full(k + 1, lo), inner, np.full(k + 1, hi)])
@@ -616,14 +640,15 @@ def tensor_fit_grid(
         try:
             pinv, info, _ = _pinv_info(b, f"grid fit along axis {a}")
         except FitError as exc:
-            r = exc.rank
+            # the full design B_1 ⊗ ... ⊗ B_N has rank prod(rank_a), condition prod(cond_a)
+            rc = [_rank_cond(bb) for bb in mats]
             raise FitError(
                 f"{exc} (grid of shape {grid_shape}: {n_total} samples for {m_total} "
                 "coefficients)",
                 n_samples=n_total,
                 n_coefficients=m_total,
-                rank=None if r is None else int(r * m_total // b.shape[1]),
-                condition=exc.condition,
+                rank=int(np.prod([r for r, _ in rc])),
+                condition=float(np.prod([cnd for _, cnd in rc])),
             ) from None
         rank *= info.rank
         cond *= info.condition

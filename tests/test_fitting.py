@@ -386,6 +386,12 @@ def test_grid_axis_with_too_few_points():
     with pytest.raises(FitError, match=r"axis 0.*underdetermined: 3 samples for 5") as ei:
         fit_tensor_grid(axes, np.zeros((3, 10)), (4, 2))
     assert ei.value.n_samples == 30 and ei.value.n_coefficients == 15
+    assert ei.value.rank == 3 * 3 and ei.value.condition == float("inf")
+    # a rank-deficient axis (repeated coordinates): rank of the Kronecker product
+    axes = [np.repeat([0.0, 0.5, 1.0], 2), np.linspace(0, 1, 10)]
+    with pytest.raises(FitError, match=r"axis 0.*rank deficient.*rank 3 < 5") as ei:
+        fit_tensor_grid(axes, np.zeros((6, 10)), (4, 2))
+    assert ei.value.rank == 3 * 3 and ei.value.n_samples == 60
 
 
 # --------------------------------------------------------------------------------------------
