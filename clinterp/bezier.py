@@ -81,6 +81,13 @@ def bezier_evaluate_cl(
         chunk = check_int(chunk, "chunk", 1)
     if stats is not None and not isinstance(stats, dict):
         raise TypeError(f"stats must be a dict or None, got {type(stats).__name__}")
+    return _evaluate_cl(c, x, nu, device, chunk, stats)
+
+
+def _evaluate_cl(
+    c: np.ndarray, x: np.ndarray, nu: int, device: Any, chunk: int | None, stats: dict | None
+) -> np.ndarray:
+    """:func:`bezier_evaluate_cl` on arguments that are already validated."""
     dt = result_dtype(x, c)
     d = bezier_derivative_coefficients(c.astype(np.float64), nu)
     degree = d.shape[0] - 1
@@ -215,7 +222,7 @@ class Bezier:
         if backend == "numpy":
             return bezier_evaluate(self._c, x, nu)
         dev = self.device if device is None else device
-        return bezier_evaluate_cl(self._c, x, nu, device=dev, chunk=chunk)
+        return _evaluate_cl(self._c, x, nu, dev, chunk, None)
 
     def derivative(self, nu: int = 1) -> Bezier:
         """The ``nu``-th derivative as a :class:`Bezier` of degree ``max(N - nu, 0)``.
