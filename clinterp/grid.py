@@ -206,7 +206,10 @@ def _evaluate(
     mask = outside_mask(prep.axes, xf)
     if outside == "raise" and mask.any():
         raise_outside(mask)
-    out = _run(prep, xf, outside, device=device, chunk=chunk, stats=stats)
+    if prep.vsize == 0:  # empty value shape: nothing to compute (or to launch)
+        out = np.empty((xf.shape[0], 0), dtype=prep.dtype)
+    else:
+        out = _run(prep, xf, outside, device=device, chunk=chunk, stats=stats)
     return out.reshape(x.shape[:-1] + prep.value_shape), int(np.count_nonzero(mask))
 
 

@@ -288,6 +288,11 @@ def test_sizes_and_chunks(backend: str, dtype: type, m: int) -> None:
     check(got, ref, dtype, float(np.abs(values).max()), 2)
 
 
+def test_empty_value_shape(backend: str) -> None:
+    f = GridInterpolator([np.arange(3.0)], np.zeros((3, 0)), backend=backend)
+    assert f(np.zeros((5, 1))).shape == (5, 0)
+
+
 def test_chunk_does_not_change_results(dtype: type) -> None:
     rng = np.random.default_rng(5)
     axes = make_axes(3, rng)
