@@ -15,7 +15,13 @@ from numpy.typing import ArrayLike
 
 from . import engine
 from ._validate import as_real_array, check_backend, check_int, result_dtype
-from .reference.bernstein import _coefficients, bezier_derivative_coefficients, bezier_evaluate
+from .reference.bernstein import (
+    _coefficients,
+    bezier_derivative_coefficients,
+    bezier_evaluate,
+    bezier_split,
+    degree_elevate,
+)
 
 __all__ = ["MAX_KERNEL_DEGREE", "Bezier", "bezier_evaluate_cl"]
 
@@ -233,3 +239,26 @@ class Bezier:
         nu = check_int(nu, "nu", 0)
         d = bezier_derivative_coefficients(self._c.astype(np.float64), nu)
         return Bezier(d.astype(self._c.dtype), backend=self.backend, device=self.device)
+
+    def split(self, s: float = 0.5) -> tuple[Bezier, Bezier]:
+        """Subdivide at parameter ``s`` (de Casteljau subdivision).
+
+        Parameters
+        ----------
+        s : float
+            Split parameter, usually in (0, 1).
+
+        Returns
+        -------
+        left, right : Bezier
+            Same degree, with ``left(t) == self(s t)`` and ``right(t) == self(s + (1 - s) t)``.
+        """
+        left, right = bezier_split(self._c, s)
+        return (
+            Bezier(left, backend=self.backend, device=self.device),
+            Bezier(right, backend=self.backend, device=self.device),
+        )
+
+    def elevate(self) -> Bezier:
+        """The same polynomial written with degree ``N + 1`` (degree elevation)."""
+        return Bezier(degree_elevate(self._c), backend=self.backend, device=self.device)

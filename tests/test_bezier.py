@@ -351,3 +351,19 @@ def test_kernel_twin_errors() -> None:
         bezier_evaluate_cl([1.0, 2.0], [0.5], chunk="big")
     with pytest.raises(TypeError, match=r"device must be None, an index"):
         bezier_evaluate_cl([1.0, 2.0], [0.5], device=3.5)
+
+
+@pytest.mark.parametrize("s", [0.0, 0.25, 0.5, 1.0])
+def test_split_and_elevate(backend: str, s: float) -> None:
+    c = _rng("split", s).standard_normal((6, 3))
+    bz = Bezier(c, backend=backend)
+    left, right = bz.split(s)
+    assert left.degree == right.degree == 5
+    t = np.linspace(0, 1, 21)
+    np.testing.assert_allclose(left(t), _bpoly(c, s * t), atol=1e-13)
+    np.testing.assert_allclose(right(t), _bpoly(c, s + (1 - s) * t), atol=1e-13)
+    up = bz.elevate()
+    assert up.degree == 6 and up.backend == backend
+    np.testing.assert_allclose(up(t), _bpoly(c, t), atol=1e-13)
+    with pytest.raises(ValueError, match=r"s must have 0 dimension\(s\), got shape \(2,\)"):
+        bz.split([0.1, 0.2])
