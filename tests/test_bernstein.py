@@ -78,9 +78,15 @@ def test_basis_vs_bpoly(degree: int, nu: int, dtype: type) -> None:
         e = np.zeros(degree + 1)
         e[k] = 1.0
         want = _bpoly_eval(e, v, nu)
-        scale = max(1.0, math.perm(degree, nu) * 2.0**nu)  # |B^(nu)| <= N!/(N-nu)! 2^nu
-        tol = (1e-13 if dtype == np.float64 else 3e-6 * (degree + 1)) * scale
-        np.testing.assert_allclose(got[:, k], want, rtol=0, atol=tol)
+        if nu == 0:
+            # the triangular recurrence is de Casteljau on a unit coefficient vector
+            assert_close(got[:, k], want, "bezier", dtype, scale=1.0, degree=degree)
+            continue
+        # derivative: nu differencing steps of values bounded by 1, each scaled by p <= N, so
+        # the error is at most ~ N!/(N-nu)! 2^nu times the basis error
+        scale = math.perm(degree, nu) * 2.0**nu
+        tol = 2 * scale * (1.5 * degree + 1) * np.finfo(dtype).eps
+        np.testing.assert_allclose(got[:, k], want, rtol=0, atol=max(tol, 1e-300))
 
 
 @given(
