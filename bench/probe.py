@@ -2,13 +2,13 @@
 
 The peak kernels (``bench/probe.cl``) run ``NACC`` independent chains of ``a*b + c`` on
 ``float16``/``double8`` vectors per work-item; the copy kernel streams ``float4`` elements. Each
-figure is the median over ``repeat`` timed launches (device time from profiling events, after a
-warm-up launch); the builds happen before any timing.
+figure is the best (shortest) of ``repeat`` timed launches (device time from profiling events,
+after a warm-up launch): a peak is what the device *can* do, and on a loaded machine the best
+launch is the closest to it. The builds happen before any timing.
 """
 
 from __future__ import annotations
 
-import statistics
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -50,7 +50,7 @@ class ProbeResult:
 
 
 def _time_kernel(cl: Any, queue: Any, kernel: Any, gsize: int, repeat: int) -> float:
-    """Median device time (s) of ``repeat`` launches, after one untimed warm-up."""
+    """Shortest device time (s) of ``repeat`` launches, after one untimed warm-up."""
     cl.enqueue_nd_range_kernel(queue, kernel, (gsize,), None).wait()
     times = []
     for _ in range(repeat):
@@ -58,7 +58,7 @@ def _time_kernel(cl: Any, queue: Any, kernel: Any, gsize: int, repeat: int) -> f
         ev = cl.enqueue_nd_range_kernel(queue, kernel, (gsize,), None)
         ev.wait()
         times.append((ev.profile.end - ev.profile.start) * 1e-9)
-    return statistics.median(times)
+    return min(times)
 
 
 def _expected_sum(gids: np.ndarray, iters: int, nacc: int, b: float, c: float,
@@ -111,7 +111,7 @@ def probe(
         Size of the copied buffer in bytes, at least 16 (read once and written once per
         launch; rounded down to whole float4 elements).
     repeat : int
-        Timed launches per figure (median taken).
+        Timed launches per figure (the best is taken).
 
     Returns
     -------

@@ -44,7 +44,7 @@ import numpy as np
 
 from .cases import CASES, Case, Model
 
-__all__ = ["KernelClock", "environment", "main", "run_case", "targets"]
+__all__ = ["KernelClock", "add_fractions", "environment", "main", "run_case", "targets"]
 
 #: values must agree with the float64 baseline to this relative error (a sanity check; accuracy
 #: is proven by the evaluators' own tests)
@@ -126,6 +126,13 @@ def _version(mod: str) -> str:
         return version(mod)
     except Exception:
         return "not installed"
+
+
+def _loadavg() -> str:
+    try:
+        return "/".join(f"{v:.1f}" for v in os.getloadavg())
+    except OSError:  # pragma: no cover - not on every platform
+        return "unknown"
 
 
 def _cpu_model() -> str:
@@ -227,6 +234,24 @@ def _rel_err(a: np.ndarray, e: np.ndarray) -> float:
     e = np.asarray(e, dtype=np.float64).reshape(len(e), -1)
     scale = float(np.max(np.abs(e))) if e.size else 1.0
     return float(np.max(np.abs(a - e))) / max(scale, np.finfo(np.float64).tiny) if e.size else 0.0
+
+
+def add_fractions(row: dict[str, Any], peak: dict[str, float]) -> None:
+    """Set ``frac_peak`` and ``frac_copy`` of a measured row from probe figures.
+
+    Parameters
+    ----------
+    row : dict
+        From :func:`run_case` (rows without kernel figures are left alone).
+    peak : dict
+        ``peak_gflops_f32``, ``peak_gflops_f64`` and ``copy_gbs``.
+    """
+    if "kernel_gflops" not in row:
+        return
+    key = "peak_gflops_f32" if row["dtype"] == "float32" else "peak_gflops_f64"
+    p, c = peak.get(key), peak.get("copy_gbs")
+    row["frac_peak"] = row["kernel_gflops"] / p if p and math.isfinite(p) else math.nan
+    row["frac_copy"] = row["kernel_gbs"] / c if c and math.isfinite(c) else math.nan
 
 
 def _finite(obj: Any) -> Any:
@@ -402,14 +427,10 @@ def run_case(
                         reason=f"relative error {row['rel_err']:.2e} against "
                         f"{next(iter(ok_base))} exceeds {AGREE[dtype.name]:.0e}",
                     )
+            row["kernel_gflops"] = case.flops * row["kernel_pts_s"] / 1e9
+            row["kernel_gbs"] = case.bytes_per_point(dtype) * row["kernel_pts_s"] / 1e9
             if peak:
-                gflops = case.flops * row["kernel_pts_s"] / 1e9
-                key = "peak_gflops_f32" if dtype == np.float32 else "peak_gflops_f64"
-                row["kernel_gflops"] = gflops
-                row["frac_peak"] = gflops / peak[key] if peak.get(key) else math.nan
-                gbs = case.bytes_per_point(dtype) * row["kernel_pts_s"] / 1e9
-                row["kernel_gbs"] = gbs
-                row["frac_copy"] = gbs / peak["copy_gbs"] if peak.get("copy_gbs") else math.nan
+                add_fractions(row, peak)
         except NA_ERRORS as exc:
             row.update(status="n/a", reason=f"{case.clinterp_name} opencl: {_reason(exc)}")
         except Exception as exc:
@@ -672,6 +693,7 @@ def format_env(env: dict[str, Any], probe: dict[str, Any] | None) -> str:
         lines.append(
             f"probe: multiply-add peak {probe['peak_gflops_f32']:.1f} GFLOP/s float32, "
             f"{probe['peak_gflops_f64']:.1f} GFLOP/s float64; copy {probe['copy_gbs']:.1f} GB/s"
+            + (" (best of the runs before and after the cases)" if "runs" in probe else "")
         )
     return "\n".join(lines)
 
@@ -832,15 +854,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     env["argv"] = " ".join(argv)
     env["repeat"] = f"{repeat} clinterp, {ref_repeat or repeat} numpy/baselines (median)"
     probe_d: dict[str, Any] | None = None
+    probe_kw: dict[str, int] = (
+        {"items": 256, "iters": 32, "copy_bytes": 1 << 18, "repeat": 1} if args.tiny else {}
+    )
     if not args.no_probe:
         from .probe import probe
 
         progress("probe: multiply-add peak and copy bandwidth ...")
-        kw = dict(items=256, iters=32, copy_bytes=1 << 18, repeat=1) if args.tiny else {}
-        probe_d = probe(rt, **kw).as_dict()
+        probe_d = probe(rt, **probe_kw).as_dict()
 
     rows: list[dict[str, Any]] = []
     t_start = time.perf_counter()
+    load = [_loadavg()]
     for name in cases:
         case = CASES[name]
         model = case.build(args.seed)
@@ -859,6 +884,22 @@ def main(argv: Sequence[str] | None = None) -> int:
                              f"{row['e2e_pts_s'] / 1e6:.3g} Mpt/s, {row['status']}")
                 else:
                     progress(f"  {row['status']}: {row['reason']}")
+    load.append(_loadavg())
+    env["load_average"] = f"{load[0]} at start, {load[1]} at end ({os.cpu_count()} CPUs)"
+    if probe_d is not None:
+        # probe again after the cases; the peak is the better of the two runs (a loaded machine
+        # only ever lowers it), and every fraction uses that figure
+        from .probe import probe
+
+        progress("probe again ...")
+        runs = [probe_d, probe(rt, **probe_kw).as_dict()]
+        probe_d = {
+            k: max((r[k] for r in runs if math.isfinite(r[k])), default=math.nan)
+            for k in ("peak_gflops_f32", "peak_gflops_f64", "copy_gbs")
+        }
+        probe_d["runs"] = runs
+        for r in rows:
+            add_fractions(r, probe_d)
     tg = targets(rows)
     print(format_env(env, probe_d))
     print()

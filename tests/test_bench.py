@@ -437,6 +437,9 @@ def test_tiny_run(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     kinds = [r["type"] for r in recs]
     assert kinds[0] == "env" and kinds[1] == "probe"
     assert recs[0]["device"] and recs[0]["driver"] and recs[0]["numpy"] == np.__version__
+    probe_rec = recs[1]
+    assert len(probe_rec["runs"]) == 2  # before and after the cases; the better one counts
+    assert probe_rec["peak_gflops_f32"] == max(r["peak_gflops_f32"] for r in probe_rec["runs"])
     results = [r for r in recs if r["type"] == "result"]
     assert {(r["case"], r["dtype"]) for r in results} == {
         (c, d) for c in CASES for d in ("float32", "float64")
@@ -455,6 +458,9 @@ def test_tiny_run(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
         assert r["kernel_gflops"] == pytest.approx(r["flops_per_point"] * r["n"] / r["kernel_s"]
                                                    / 1e9)
         assert r["best_baseline"] in r["baselines"]
+        peak = probe_rec["peak_gflops_f32" if r["dtype"] == "float32" else "peak_gflops_f64"]
+        assert r["frac_peak"] == pytest.approx(r["kernel_gflops"] / peak)
+        assert r["frac_copy"] == pytest.approx(r["kernel_gbs"] / probe_rec["copy_gbs"])
     assert sum(r["type"] == "target" for r in recs) >= 4
     text = md.read_text()
     assert "| case | dtype | n | kernel Mpt/s |" in text
@@ -481,3 +487,16 @@ def test_json_has_no_nan() -> None:
     rec = bench_run._finite({"a": math.nan, "b": [1.0, math.inf, np.float32(2)], "c": np.int64(3)})
     assert rec == {"a": None, "b": [1.0, None, 2.0], "c": 3}
     assert json.dumps(rec, allow_nan=False)
+
+
+def test_add_fractions() -> None:
+    peak = {"peak_gflops_f32": 200.0, "peak_gflops_f64": math.nan, "copy_gbs": 20.0}
+    row = {"dtype": "float32", "kernel_gflops": 50.0, "kernel_gbs": 5.0}
+    bench_run.add_fractions(row, peak)
+    assert row["frac_peak"] == 0.25 and row["frac_copy"] == 0.25
+    row64 = {"dtype": "float64", "kernel_gflops": 50.0, "kernel_gbs": 5.0}
+    bench_run.add_fractions(row64, peak)
+    assert math.isnan(row64["frac_peak"]) and row64["frac_copy"] == 0.25
+    na = {"dtype": "float32", "status": "n/a"}
+    bench_run.add_fractions(na, peak)
+    assert "frac_peak" not in na
