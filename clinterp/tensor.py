@@ -47,6 +47,11 @@ MAX_KERNEL_DEGREE = 20
 MAX_KERNEL_VALUES = 16
 
 
+#: work-group size of every launch: fixed, so that PoCL compiles one work-group function per
+#: program instead of one per distinct global size (it specialises on the local size)
+_LOCAL_SIZE = 16
+
+
 def _check_kernel_shape(ndim: int, degrees: tuple[int, ...], nv: int) -> None:
     if ndim > MAX_KERNEL_NDIM:
         raise ValueError(
@@ -119,26 +124,25 @@ def tensor_bernstein_evaluate_cl(
         outside = "extrapolate"
     count = stats is not None
     n = xf.shape[0]
-    defines = {"KIND": 0, "NDIM": ndim, "NV": nv, "OUTSIDE": engine.OUTSIDE_CODES[outside],
-               "COUNT": int(count)}
+    defines = {"KIND": 0, "NDIM": ndim, "NV": nv}
     for a, d in enumerate(degrees):
         defines[f"D{a}"] = d
     prog = rt.program("tensor", dtype, defines)
     lanes = 8 if dtype == np.float64 else 16
     inputs = [xf]
-    outputs: list[tuple[tuple[int, ...], Any]] = [((nv,), dtype)]
-    if count:
-        outputs.append(((), np.uint8))
+    # the flags are written only when counting (np.empty: untouched pages cost nothing)
+    outputs: list[tuple[tuple[int, ...], Any]] = [((nv,), dtype), ((), np.uint8)]
     box = np.concatenate([lo, hi]).astype(dtype)
     res = engine.launch(
         rt, prog, "tensor_bernstein", n=n, inputs=inputs, outputs=outputs,
         consts=[np.ascontiguousarray(c, dtype=dtype).reshape(-1), box],
-        chunk=chunk, points_per_item=lanes, stats=stats,
+        scalars=[np.int32(engine.OUTSIDE_CODES[outside]), np.int32(count)],
+        chunk=chunk, points_per_item=lanes, local_size=_LOCAL_SIZE, stats=stats,
     )
     if count:
         assert stats is not None
         stats["n_outside"] = int(np.count_nonzero(res[1]))
-    return res[0].reshape(*x.shape[:-1], *vshape)
+    return res[0].reshape((*x.shape[:-1], *vshape))
 
 
 def tensor_bspline_evaluate_cl(
@@ -183,23 +187,25 @@ def tensor_bspline_evaluate_cl(
     rt = engine.get_runtime(device)
     rt.check_dtype(dtype)
     xf = x.reshape(-1, ndim).astype(dtype, copy=False)
-    defines = {"KIND": 1, "NDIM": ndim, "NV": nv, "EXTRAP": int(bool(extrapolate))}
+    defines = {"KIND": 1, "NDIM": ndim, "NV": nv}
+    meta = np.zeros(3 * ndim, dtype=np.int32)
     off = 0
     for a in range(ndim):
         n_a = c.shape[a]
-        last = n_a - 1
+        last = n_a - 1  # the last non-empty interval t[last] < t[last + 1]
         while t[a][last] == t[a][last + 1]:
             last -= 1
-        defines.update({f"BK{a}": ks[a], f"N{a}": n_a, f"L{a}": last, f"TOFF{a}": off})
+        defines[f"BK{a}"] = ks[a]
+        meta[3 * a : 3 * a + 3] = (n_a, last, off)
         off += t[a].size
     prog = rt.program("tensor", dtype, defines)
     knots = np.concatenate(t).astype(dtype)
     (out,) = engine.launch(
         rt, prog, "tensor_bspline", n=xf.shape[0], inputs=[xf], outputs=[((nv,), dtype)],
-        consts=[np.ascontiguousarray(c, dtype=dtype).reshape(-1), knots],
-        chunk=chunk, stats=stats,
+        consts=[np.ascontiguousarray(c, dtype=dtype).reshape(-1), knots, meta],
+        scalars=[np.int32(bool(extrapolate))], chunk=chunk, local_size=_LOCAL_SIZE, stats=stats,
     )
-    return out.reshape(*x.shape[:-1], *vshape)
+    return out.reshape((*x.shape[:-1], *vshape))
 
 
 class TensorBernstein:

@@ -9,8 +9,9 @@
  * binomials); the sum is contracted axis by axis, innermost (last) axis first, with compile-time
  * loop bounds; each coefficient is a scalar uniform across the lanes (read from global memory).
  *
- * Compile-time constants: NDIM, D0..D3 (degree per axis; unused axes 0), NV, OUTSIDE (a code of
- * common.h), COUNT (write a per-point outside flag), LANES (points per work-item).
+ * Compile-time constants: NDIM, D0..D3 (degree per axis; unused axes 0), NV, LANES (points per
+ * work-item). Scalars (uniform branches, so one build serves every rule): outside (a code of
+ * common.h; "raise" is checked on the host) and count (write flags[i] = point i is outside).
  *
  * Points arrive as x of shape (n, NDIM) (AoS): a full item loads its LANES*NDIM contiguous values
  * with NDIM vector loads and de-interleaves them with swizzles. Measured on 2 cores (PoCL 3,
@@ -48,12 +49,6 @@
 #endif
 #ifndef NV
 #define NV 1
-#endif
-#ifndef OUTSIDE
-#define OUTSIDE OUTSIDE_EXTRAPOLATE
-#endif
-#ifndef COUNT
-#define COUNT 0
 #endif
 
 #define K0 (D0 + 1)
@@ -115,11 +110,6 @@ typedef CAT(int, LANES) mask_t;
 
 #define X_ARGS global const real_t *restrict x
 
-#if COUNT
-#define FLAG_ARG , global uchar *restrict flags
-#else
-#define FLAG_ARG
-#endif
 
 /* one axis: u = (x - lo) / (hi - lo), the outside flag (x < lo or x > hi), the clamp rule */
 #define AXIS(a, xv)                                                                 \
@@ -128,14 +118,15 @@ typedef CAT(int, LANES) mask_t;
         const real_t lo_ = box[a], hi_ = box[NDIM + a];                             \
         out_m = out_m | (xa_ < (vec_t)lo_) | (xa_ > (vec_t)hi_);                    \
         u[a] = (xa_ - (vec_t)lo_) / (vec_t)(hi_ - lo_);                             \
-        if (OUTSIDE == OUTSIDE_CLAMP)                                               \
+        if (outside == OUTSIDE_CLAMP)                                               \
             u[a] = fmin(fmax(u[a], (vec_t)(REAL(0))), (vec_t)(REAL(1)));            \
     }
 
 #if KIND == 0
-kernel void tensor_bernstein(const int n, X_ARGS, global real_t *restrict out FLAG_ARG,
-                             global const real_t *restrict coef,
-                             global const real_t *restrict box)
+kernel void tensor_bernstein(const int n, X_ARGS, global real_t *restrict out,
+                             global uchar *restrict flags, global const real_t *restrict coef,
+                             global const real_t *restrict box, const int outside,
+                             const int count)
 {
     const int base = (int)get_global_id(0) * LANES;
     if (base >= n) return;
@@ -223,9 +214,8 @@ kernel void tensor_bernstein(const int n, X_ARGS, global real_t *restrict out FL
 #endif
     }
 
-#if OUTSIDE == OUTSIDE_NAN
-    UNROLL for (int v = 0; v < NV; ++v) acc0[v] = select(acc0[v], (vec_t)(REAL_NAN), out_m);
-#endif
+    if (outside == OUTSIDE_NAN)
+        UNROLL for (int v = 0; v < NV; ++v) acc0[v] = select(acc0[v], (vec_t)(REAL_NAN), out_m);
 
     /* ---- store: the LANES*NV values of the item are contiguous in out ---- */
     global real_t *ob = out + base * NV;
@@ -237,23 +227,21 @@ kernel void tensor_bernstein(const int n, X_ARGS, global real_t *restrict out FL
         for (int l = 0; l < m; ++l)
             for (int v = 0; v < NV; ++v) ob[l * NV + v] = acc0[v][l];
     }
-#if COUNT
-    if (full) {
-        VSTORE(CONVERT_FLAG(out_m & (mask_t)(1)), 0, flags + base);
-    } else {
-        uchar f_[LANES];
-        VSTORE(CONVERT_FLAG(out_m & (mask_t)(1)), 0, f_);
-        for (int l = 0; l < n - base; ++l) flags[base + l] = f_[l];
+    if (count) {
+        if (full) {
+            VSTORE(CONVERT_FLAG(out_m & (mask_t)(1)), 0, flags + base);
+        } else {
+            for (int l = 0; l < n - base; ++l) flags[base + l] = (uchar)(out_m[l] & 1);
+        }
     }
-#endif
 }
 #endif /* KIND == 0 */
 
 /* ======================================================================================== */
 /* Tensor-product B-spline: one point per work-item.                                        */
-/* Compile-time: NDIM, K0..K3 (degrees: BK0..BK3), N0..N3 (coefficients per axis),           */
-/* L0..L3 (last non-empty interval per axis), TOFF0..TOFF3 (offset of each knot vector in   */
-/* the concatenated knot table), EXTRAP (1: extend end pieces; 0: NaN outside), NV.         */
+/* Compile-time: NDIM, BK0..BK3 (degree per axis), NV. Table meta (int) per axis a:         */
+/* meta[3a] = n_a (coefficients), meta[3a+1] = last non-empty interval, meta[3a+2] = offset */
+/* of t_a in the concatenated knots. Scalar extrap: 1 extends the end pieces, 0 gives NaN.  */
 /* ======================================================================================== */
 
 #ifndef BK0
@@ -268,37 +256,24 @@ kernel void tensor_bernstein(const int n, X_ARGS, global real_t *restrict out FL
 #ifndef BK3
 #define BK3 0
 #endif
-#ifndef N0
-#define N0 1
-#endif
-#ifndef N1
-#define N1 1
-#endif
-#ifndef N2
-#define N2 1
-#endif
-#ifndef N3
-#define N3 1
-#endif
-#ifndef EXTRAP
-#define EXTRAP 1
-#endif
 
 /* i in [k, last] with t[i] <= x < t[i+1] (clipped at both ends), then the k+1 basis values
- * N_{i-k..i, k}(x) into b (BSPLVB; 0/0 cannot occur because t[i] < t[i+1]). */
-#define BSPL_AXIS(a, BK, NA, LA, TOFF)                                               \
+ * N_{i-k..i, k}(x) into bb[a] (BSPLVB; the denominators are >= t[i+1] - t[i] > 0). */
+#define BSPL_AXIS(a, BK)                                                              \
     {                                                                               \
-        global const real_t *t_ = knots + (TOFF);                                   \
+        const int na_ = meta[3 * (a)], la_ = meta[3 * (a) + 1];                     \
+        global const real_t *t_ = knots + meta[3 * (a) + 2];                        \
         const real_t xa_ = xp[a];                                                   \
-        if (!EXTRAP && (xa_ < t_[BK] || xa_ > t_[NA])) outside = true;              \
-        int lo_ = BK, hi_ = (LA);                                                   \
+        if (!extrap && (xa_ < t_[BK] || xa_ > t_[na_])) outside = true;             \
+        int lo_ = BK, hi_ = la_;                                                    \
         if (xa_ < t_[BK + 1]) hi_ = BK;                                             \
-        else if (xa_ >= t_[LA]) lo_ = (LA);                                         \
+        else if (xa_ >= t_[la_]) lo_ = la_;                                         \
         while (lo_ < hi_) { /* largest i in [lo_, hi_] with t[i] <= x */            \
             const int mid_ = (lo_ + hi_ + 1) / 2;                                   \
             if (t_[mid_] <= xa_) lo_ = mid_; else hi_ = mid_ - 1;                   \
         }                                                                           \
         start[a] = lo_ - BK;                                                        \
+        stride[a] = na_;                                                            \
         real_t left_[BK + 1], right_[BK + 1];                                       \
         bb[a][0] = REAL(1);                                                         \
         for (int j = 1; j <= BK; ++j) {                                             \
@@ -318,25 +293,27 @@ kernel void tensor_bernstein(const int n, X_ARGS, global real_t *restrict out FL
                        : (BK1 > BK2 ? (BK1 > BK3 ? BK1 : BK3) : (BK2 > BK3 ? BK2 : BK3)))
 
 #if KIND == 1
-kernel void tensor_bspline(const int n, global const real_t *x, global real_t *out,
-                           global const real_t *coef, global const real_t *knots)
+kernel void tensor_bspline(const int n, global const real_t *restrict x,
+                           global real_t *restrict out, global const real_t *restrict coef,
+                           global const real_t *restrict knots, global const int *restrict meta,
+                           const int extrap)
 {
     const int p = (int)get_global_id(0);
     if (p >= n) return;
     real_t xp[NDIM];
     for (int a = 0; a < NDIM; ++a) xp[a] = x[p * NDIM + a];
     real_t bb[NDIM][BKM + 1];
-    int start[NDIM];
+    int start[NDIM], stride[NDIM];
     bool outside = false;
-    BSPL_AXIS(0, BK0, N0, L0, TOFF0);
+    BSPL_AXIS(0, BK0);
 #if NDIM > 1
-    BSPL_AXIS(1, BK1, N1, L1, TOFF1);
+    BSPL_AXIS(1, BK1);
 #endif
 #if NDIM > 2
-    BSPL_AXIS(2, BK2, N2, L2, TOFF2);
+    BSPL_AXIS(2, BK2);
 #endif
 #if NDIM > 3
-    BSPL_AXIS(3, BK3, N3, L3, TOFF3);
+    BSPL_AXIS(3, BK3);
 #endif
 
     real_t acc0[NV];
@@ -349,21 +326,21 @@ kernel void tensor_bspline(const int n, global const real_t *x, global real_t *o
         real_t acc1[NV];
         for (int v = 0; v < NV; ++v) acc1[v] = REAL(0);
         for (int j1 = 0; j1 <= BK1; ++j1) {
-            const int r1 = r0 * N1 + start[1] + j1;
+            const int r1 = r0 * stride[1] + start[1] + j1;
 #if NDIM == 2
             for (int v = 0; v < NV; ++v) acc1[v] += coef[r1 * NV + v] * bb[1][j1];
 #else
             real_t acc2[NV];
             for (int v = 0; v < NV; ++v) acc2[v] = REAL(0);
             for (int j2 = 0; j2 <= BK2; ++j2) {
-                const int r2 = r1 * N2 + start[2] + j2;
+                const int r2 = r1 * stride[2] + start[2] + j2;
 #if NDIM == 3
                 for (int v = 0; v < NV; ++v) acc2[v] += coef[r2 * NV + v] * bb[2][j2];
 #else
                 real_t acc3[NV];
                 for (int v = 0; v < NV; ++v) acc3[v] = REAL(0);
                 for (int j3 = 0; j3 <= BK3; ++j3) {
-                    const int r3 = r2 * N3 + start[3] + j3;
+                    const int r3 = r2 * stride[3] + start[3] + j3;
                     for (int v = 0; v < NV; ++v) acc3[v] += coef[r3 * NV + v] * bb[3][j3];
                 }
                 for (int v = 0; v < NV; ++v) acc2[v] += acc3[v] * bb[2][j2];

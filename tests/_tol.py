@@ -70,6 +70,24 @@ GROWTH["barycentric_interp"] = lambda n: n + 3.0
 GROWTH["distortion_correct"] = lambda degree, ratio: 0.5 + 3 * (
     (6 * degree + 1) / 2 + 2 * degree * (2 * ratio + 2)
 )
+# Tensor-product Bernstein (reference.tensor / kernels/tensor.cl), N axes, degrees d_a, dsum = sum
+# d_a, u = eps/2. Scale S = max|c| * max over points of prod_a sum_k |B_{d_a,k}(u_a)| (= max|c|
+# in the box; (|u|+|1-u|)^d_a per axis outside). (1) u = (x - lo)/(hi - lo): 3 roundings, plus
+# 2R if lo, hi are rounded to the dtype (R = max(|lo|,|hi|)/(hi-lo), ``ratio``); |u| <= 1.5 for
+# the points tested: |du| <= (4.5 + 2R) u; |dP/du_a| <= 2 d_a S. (2) the triangle
+# b_k = w b_k + u b_{k-1}: w = 1-u (1) and product + FMA (2) per level, d_a levels: 3 d_a u on the
+# sums of |path products|, i.e. relative to S. (3) the axis-by-axis contraction, K_a = d_a + 1
+# FMAs per level: sum_a K_a u relative to sum_I |c_I| prod|B| <= S. Sum:
+# sum_a (2 d_a (4.5 + 2R) + 3 d_a + d_a + 1) u = (dsum (13 + 4R) + N) eps/2 (+1 slack).
+GROWTH["tensor_bernstein"] = lambda ndim, dsum, ratio: 0.5 * (dsum * (13 + 4 * ratio) + ndim) + 1
+# Tensor-product B-spline (reference.tensor / kernels/tensor.cl), degrees k_a, ksum = sum k_a,
+# exact float32 knots. Scale S = max|c| * max over points of prod_a sum_j |N_{j,k_a}(x_a)|. Per
+# axis, de Boor's BSPLVB triangle, k_a levels; per level left/right = x - t (1 each, relative to
+# |x - t| <= rho * den, rho = ``ratio`` = 1 + (distance outside the base interval) / (smallest
+# knot span), 1 inside), den = right + left (1 + 2 rho), the division (1), the FMA (1) and
+# left * tmp (1): (3 + 4 rho) u per level relative to the path sums. Contraction: K_a FMAs per
+# axis. Sum: sum_a (k_a (3 + 4 rho) + k_a + 1) u = (ksum (4 + 4 rho) + N) eps/2 (+1 slack).
+GROWTH["tensor_bspline"] = lambda ndim, ksum, ratio: 0.5 * (ksum * (4 + 4 * ratio) + ndim) + 1
 
 
 def bound(kind: str, dtype: object, scale: float, **params: float) -> float:

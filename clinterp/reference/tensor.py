@@ -54,7 +54,8 @@ def check_box(lo: ArrayLike, hi: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     if bad.any():
         a = int(np.argmax(bad))
         raise ValueError(
-            f"the box must satisfy lo < hi on every axis: axis {a} has lo={lo[a]!r} >= hi={hi[a]!r}"
+            f"the box must satisfy lo < hi on every axis: axis {a} has lo={float(lo[a])!r} "
+            f">= hi={float(hi[a])!r}"
         )
     return lo.copy(), hi.copy()
 
@@ -177,7 +178,7 @@ def tensor_bernstein_evaluate(
         if outside == "nan":
             vals[outside_mask(xb.astype(out_dtype, copy=False), lo, hi)] = np.nan
         out[s : s + _BLOCK] = vals
-    return out.reshape(*lead, *vshape).astype(out_dtype, copy=False)
+    return out.reshape((*lead, *vshape)).astype(out_dtype, copy=False)
 
 
 def tensor_bspline_evaluate(
@@ -226,7 +227,7 @@ def tensor_bspline_evaluate(
             for a in range(ndim)
         ]
         out[s : s + _BLOCK] = _contract(c64, bases)
-    return out.reshape(*lead, *vshape).astype(out_dtype, copy=False)
+    return out.reshape((*lead, *vshape)).astype(out_dtype, copy=False)
 
 
 def check_bspline_args(
