@@ -284,7 +284,7 @@ def test_sizes_and_chunks(backend: str, dtype: type, m: int) -> None:
     got = f(x, chunk=7)
     assert got.shape == (m, 3) and got.dtype == np.dtype(dtype)
     ref = grid_interpolate(axes, values, x)
-    assert np.array_equal(got, f(x)) if backend == "numpy" else True
+    assert np.array_equal(got, f(x))  # chunking never changes a result
     check(got, ref, dtype, float(np.abs(values).max()), 2)
 
 
