@@ -27,6 +27,9 @@ __all__ = ["MAX_DEGREE", "BSpline", "bspline_evaluate_cl", "farin_to_standard_kn
 
 #: points per work-item (vector lanes) on CPU devices, by itemsize: one AVX-512 register
 _PPI = {4: 16, 8: 8}
+#: fixed work-group size: PoCL specialises (compiles) a kernel per work-group size, so letting it
+#: choose one per launch size would recompile for almost every new number of points
+_LOCAL_SIZE = 64
 
 
 def _check_extrapolate(extrapolate: Any) -> bool:
@@ -155,6 +158,7 @@ def bspline_evaluate_cl(
         ],
         chunk=chunk,
         points_per_item=ppi,
+        local_size=_LOCAL_SIZE,
         stats=stats,
     )
     if not extrapolate and dt != np.float64:

@@ -21,6 +21,14 @@
 
 #define NALPHA ((K) * ((K) + 1) / 2)
 
+/* full unrolling of the vector path keeps the triangle in registers; above degree 8 the code
+   grows as K^2 * DIM and compiling it takes seconds, so high degrees keep their loops */
+#if K <= 8
+#define UNROLL _Pragma("unroll")
+#else
+#define UNROLL _Pragma("unroll 1")
+#endif
+
 /* interval index of xv: see the contract above */
 inline int bsp_interval(global const real_t *t, const int first, const int m, const real_t xv)
 {
@@ -133,7 +141,15 @@ kernel void bspline_eval(const int n,
 #endif
 #define IV CAT(int, PPI)
 #define VLOADR CAT(vload, PPI)
-#if PPI == 4
+#if defined(__AVX512F__) && !REAL_IS_DOUBLE && PPI == 16
+/* PoCL on an AVX-512 CPU: hardware gathers/scatters (the generic lane-by-lane form below
+   compiles to scalar loads and inserts). Other devices, and Oclgrind, take the generic path. */
+#define GATHER(p, iv) __builtin_ia32_gathersiv16sf((float16)(0.0f), (p), (iv), (ushort)0xffff, 4)
+#define SCATTER_AVX(p, iv, v) __builtin_ia32_scattersiv16sf((p), (ushort)0xffff, (iv), (v), 4)
+#elif defined(__AVX512F__) && REAL_IS_DOUBLE && PPI == 8
+#define GATHER(p, iv) __builtin_ia32_gathersiv8df((double8)(0.0), (p), (iv), (uchar)0xff, 8)
+#define SCATTER_AVX(p, iv, v) __builtin_ia32_scattersiv8df((p), (uchar)0xff, (iv), (v), 8)
+#elif PPI == 4
 #define GATHER(p, iv) ((RV)(GATHER4_(p, iv)))
 #elif PPI == 8
 #define GATHER(p, iv) ((RV)(GATHER8_(p, iv)))
@@ -196,49 +212,60 @@ kernel void bspline_eval(const int n,
     RV res[DIM];
 #if K > 0
     RV tk[2 * K];
-    for (int q = 0; q < 2 * K; ++q) {
+    UNROLL for (int q = 0; q < 2 * K; ++q) {
         const IV ti = i + (1 - K + q);
         tk[q] = GATHER(t, ti);
     }
     RV alpha[NALPHA];
     {
         int q = 0;
-        for (int r = 1; r <= K; ++r) {
-            for (int j = K; j >= r; --j) {
+        UNROLL for (int r = 1; r <= K; ++r) {
+            UNROLL for (int j = K; j >= r; --j) {
                 const RV tl = tk[j - 1];
                 alpha[q++] = (xv - tl) / (tk[j + K - r] - tl);
             }
         }
     }
-    for (int dd = 0; dd < DIM; ++dd) {
+    UNROLL for (int dd = 0; dd < DIM; ++dd) {
         RV d[K + 1];
-        for (int j = 0; j <= K; ++j) {
+        UNROLL for (int j = 0; j <= K; ++j) {
             const IV cj = ci + (j * DIM + dd);
             d[j] = GATHER(c, cj);
         }
         int q = 0;
-        for (int r = 1; r <= K; ++r) {
-            for (int j = K; j >= r; --j) {
+        UNROLL for (int r = 1; r <= K; ++r) {
+            UNROLL for (int j = K; j >= r; --j) {
                 d[j] = d[j - 1] + alpha[q++] * (d[j] - d[j - 1]);
             }
         }
         res[dd] = d[K];
     }
 #else
-    for (int dd = 0; dd < DIM; ++dd) {
+    UNROLL for (int dd = 0; dd < DIM; ++dd) {
         const IV cj = ci + dd;
         res[dd] = GATHER(c, cj);
     }
 #endif
     if (!extrap) {
         const RV nanv = (RV)(REAL_NAN);
-        for (int dd = 0; dd < DIM; ++dd) {
+        UNROLL for (int dd = 0; dd < DIM; ++dd) {
             res[dd] = select(res[dd], nanv, (xv < lo) | (xv > hi));
         }
     }
     global real_t *o = out + (size_t)p0 * DIM;
-    for (int dd = 0; dd < DIM; ++dd) {
+#ifdef SCATTER_AVX
+    const IV lane = (IV)(0, 1, 2, 3, 4, 5, 6, 7
+#if PPI == 16
+                         , 8, 9, 10, 11, 12, 13, 14, 15
+#endif
+                         ) * DIM;
+    UNROLL for (int dd = 0; dd < DIM; ++dd) {
+        SCATTER_AVX(o, lane + dd, res[dd]);
+    }
+#else
+    UNROLL for (int dd = 0; dd < DIM; ++dd) {
         SCATTER_(o, res[dd], dd);
     }
+#endif
 }
 #endif

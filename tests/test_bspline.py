@@ -73,17 +73,28 @@ def test_matches_scipy(backend, dtype, k, vshape):
     n = k + 7
     t = random_knots(rng, k, n)
     c = rng.normal(size=(n, *vshape)).astype(dtype)
-    x = inside_points(rng, t, k, size(300)).astype(dtype)
+    x = inside_points(rng, t, k, size(300)).astype(dtype)  # unsorted, every knot, both ends
+    got = evaluate(backend, t, c, k, x)
+    assert got.shape == x.shape + vshape
+    want = SciBSpline(t, c.astype(np.float64), k)(x.astype(np.float64))
+    check(got, want, dtype, k, np.abs(c).max())
+
+
+@pytest.mark.parametrize("k", DEGREES)
+def test_derivatives_match_scipy(backend, dtype, k):
+    rng = np.random.default_rng(1100 + k)
+    n = k + 7
+    t = random_knots(rng, k, n)
+    c = rng.normal(size=(n, 3)).astype(dtype)
+    x = inside_points(rng, t, k, size(200)).astype(dtype)
     spl = SciBSpline(t, c.astype(np.float64), k)
-    for nu in range(0, min(k, 2) + 1):
+    for nu in range(1, min(k, 2) + 1):
         got = evaluate(backend, t, c, k, x, nu)
-        assert got.shape == x.shape + vshape
-        want = spl(x.astype(np.float64), nu)
         cnu = ref.bspline_derivative_coefficients(t, c, k, nu)[1]  # for the scale only
-        check(got, want, dtype, k - nu, np.abs(cnu).max())
+        check(got, spl(x.astype(np.float64), nu), dtype, k - nu, np.abs(cnu).max())
     # above the degree the derivative is exactly zero
     got = evaluate(backend, t, c, k, x, k + 1)
-    assert got.shape == x.shape + vshape and not got.any()
+    assert got.shape == (*x.shape, 3) and not got.any()
 
 
 def test_float32_bound_is_tight_enough():
