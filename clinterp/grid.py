@@ -189,7 +189,7 @@ def grid_interpolate_cl(
     ax, v = check_grid(axes, values, dt)
     x = _check_points(x, len(ax), dt)
     prep = _prepare(ax, v)
-    return _evaluate(prep, x, outside, device=device, chunk=chunk, stats=stats)[0]
+    return _evaluate(prep, x, outside, device=device, chunk=chunk, stats=stats, count=False)[0]
 
 
 def _evaluate(
@@ -200,17 +200,27 @@ def _evaluate(
     device: Any = None,
     chunk: int | None = None,
     stats: dict | None = None,
+    count: bool = True,
 ) -> tuple[np.ndarray, int]:
+    """Check (``outside="raise"``), count (``count=True``; else -1) and evaluate on the device."""
     n = prep.ndim
     xf = x.reshape(-1, n)
-    mask = outside_mask(prep.axes, xf)
-    if outside == "raise" and mask.any():
-        raise_outside(mask)
+    n_out = -1
+    if outside == "raise" or count:
+        n_out = 0
+        if xf.shape[0] and (
+            (xf.min(axis=0) < prep.nodes[prep.meta[:, 0]]).any()
+            or (xf.max(axis=0) > prep.nodes[prep.meta[:, 0] + prep.meta[:, 2] - 1]).any()
+        ):  # only then build the per-point mask
+            mask = outside_mask(prep.axes, xf)
+            if outside == "raise":
+                raise_outside(mask)
+            n_out = int(np.count_nonzero(mask))
     if prep.vsize == 0:  # empty value shape: nothing to compute (or to launch)
         out = np.empty((xf.shape[0], 0), dtype=prep.dtype)
     else:
         out = _run(prep, xf, outside, device=device, chunk=chunk, stats=stats)
-    return out.reshape(x.shape[:-1] + prep.value_shape), int(np.count_nonzero(mask))
+    return out.reshape(x.shape[:-1] + prep.value_shape), n_out
 
 
 class GridInterpolator:
@@ -345,11 +355,13 @@ class GridInterpolator:
         if be == "numpy":
             ax, v = check_grid(self._axes64, self.values, dt)
             res = grid_interpolate(ax, v, xa, rule)
-            count = int(np.count_nonzero(outside_mask(ax, xa.reshape(-1, self.ndim))))
+            count = (int(np.count_nonzero(outside_mask(ax, xa.reshape(-1, self.ndim))))
+                     if return_outside else -1)
         else:
             if not 1 <= self.ndim <= 4:
                 raise ValueError(
                     f"the opencl backend supports grids of 1 to 4 dimensions, got {self.ndim}"
                 )
-            res, count = _evaluate(self._prep(dt), xa, rule, device=dev, chunk=chunk)
+            res, count = _evaluate(self._prep(dt), xa, rule, device=dev, chunk=chunk,
+                                   count=return_outside)
         return (res, count) if return_outside else res
