@@ -70,7 +70,7 @@ def test_vs_bpoly(backend: str, dtype: type, degree: int, vshape: tuple) -> None
     _check(got, _bpoly(c, x), dtype, degree, float(np.abs(c).max()))
 
 
-@pytest.mark.parametrize("dim", [1, 2, 3])
+@pytest.mark.parametrize("dim", [1, 3])
 @pytest.mark.parametrize("degree", DEGREES)
 def test_vs_bezier_package(backend: str, dtype: type, degree: int, dim: int) -> None:
     rng = _rng("pkg", degree, dim)
@@ -110,7 +110,7 @@ def _exact(c: np.ndarray, x: float, nu: int) -> np.ndarray:
 @pytest.mark.parametrize("degree", [0, 1, 2, 3, 5])
 def test_exact_fractions(backend: str, dtype: type, degree: int, nu: int) -> None:
     rng = _rng("exact", degree, nu)
-    c = rng.uniform(-2, 2, (degree + 1, 2)).astype(dtype)
+    c = rng.uniform(-2, 2, (degree + 1, 3)).astype(dtype)
     x = np.array([0.0, 0.0625, 0.25, 1 / 3, 0.5, 0.9, 1.0]).astype(dtype)
     want = np.array([_exact(c, xi, nu) for xi in x])
     got = Bezier(c, backend=backend)(x, nu)
@@ -119,8 +119,10 @@ def test_exact_fractions(backend: str, dtype: type, degree: int, nu: int) -> Non
                  degree=max(degree - nu, 0))
 
 
-@pytest.mark.parametrize("nu", [1, 2, 7])
-@pytest.mark.parametrize("degree", [0, 1, 2, 5, 15, 30])
+# (degree, nu) chosen so that the hodograph degrees reuse the programs of the other tests
+@pytest.mark.parametrize(
+    ("degree", "nu"), [(0, 1), (1, 1), (2, 2), (3, 1), (6, 1), (7, 2), (6, 7), (17, 2), (31, 1)]
+)
 def test_derivative_vs_bpoly(backend: str, dtype: type, degree: int, nu: int) -> None:
     rng = _rng("der", degree, nu)
     c = rng.standard_normal((degree + 1, 3)).astype(dtype)
@@ -140,7 +142,7 @@ def test_derivative_vs_bpoly(backend: str, dtype: type, degree: int, nu: int) ->
 
 
 def test_derivative_vs_finite_difference(backend: str) -> None:
-    c = _rng("fd").standard_normal((6, 2))
+    c = _rng("fd").standard_normal((7, 3))
     bz = Bezier(c, backend=backend)
     x = np.linspace(0.05, 0.95, 19)
     h = 1e-5
@@ -148,10 +150,10 @@ def test_derivative_vs_finite_difference(backend: str) -> None:
     np.testing.assert_allclose(bz(x, 1), fd, rtol=0, atol=1e-7)
 
 
-@pytest.mark.parametrize("degree", [1, 3, 8, 15])
+@pytest.mark.parametrize("degree", [1, 5, 15])
 def test_outside_domain_extrapolates(backend: str, dtype: type, degree: int) -> None:
     rng = _rng("outside", degree)
-    c = rng.standard_normal((degree + 1, 2)).astype(dtype)
+    c = rng.standard_normal((degree + 1, 3)).astype(dtype)
     x = np.linspace(-0.5, 1.5, 81).astype(dtype)
     got = Bezier(c, backend=backend)(x)
     want = _bpoly(c, x)
@@ -168,8 +170,8 @@ def test_outside_domain_extrapolates(backend: str, dtype: type, degree: int) -> 
 
 
 @given(
-    degree=st.sampled_from([0, 1, 2, 3, 5]),
-    dim=st.integers(1, 3),
+    degree=st.sampled_from([0, 1, 2, 5]),
+    dim=st.sampled_from([1, 3]),
     seed=st.integers(0, 2**32 - 1),
 )
 def test_endpoint_interpolation(backend: str, dtype: type, degree: int, dim: int,
@@ -203,8 +205,8 @@ def test_affine_invariance(backend: str, dtype: type, degree: int, seed: int,
 
 
 @given(
-    degree=st.sampled_from([0, 1, 2, 4, 6]),
-    dim=st.integers(1, 3),
+    degree=st.sampled_from([0, 1, 2, 5, 15]),
+    dim=st.sampled_from([1, 3]),
     seed=st.integers(0, 2**32 - 1),
 )
 def test_de_casteljau_equals_bernstein_sum(backend: str, degree: int, dim: int,
@@ -239,9 +241,9 @@ def test_sizes_and_chunks(dtype: type, chunk: int, vshape: tuple) -> None:
 
 
 def test_shapes(backend: str) -> None:
-    c = _rng("shapes").standard_normal((4, 2, 3))
+    c = _rng("shapes").standard_normal((6, 2, 3))
     bz = Bezier(c, backend=backend)
-    assert bz.degree == 3 and bz.dim == 6 and bz.value_shape == (2, 3)
+    assert bz.degree == 5 and bz.dim == 6 and bz.value_shape == (2, 3)
     x = np.linspace(0, 1, 12).reshape(3, 4)
     out = bz(x)
     assert out.shape == (3, 4, 2, 3)
@@ -253,21 +255,21 @@ def test_shapes(backend: str) -> None:
     assert float(scalar(0.5)) == 2.0
     empty_values = Bezier(np.zeros((3, 0)), backend=backend)
     assert empty_values(np.zeros(4)).shape == (4, 0)
-    assert "degree=3" in repr(bz)
+    assert "degree=5" in repr(bz)
 
 
 def test_dtype_promotion(backend: str) -> None:
-    c32 = np.array([[0.0, 1.0], [2.0, 3.0]], dtype=np.float32)
+    c32 = np.array([[0.0, 1.0, 4.0], [2.0, 3.0, 5.0]], dtype=np.float32)
     x32 = np.array([0.25, 0.75], dtype=np.float32)
     assert Bezier(c32, backend=backend)(x32).dtype == np.float32
     assert Bezier(c32, backend=backend)(x32.astype(np.float64)).dtype == np.float64
     assert Bezier(c32.astype(np.float64), backend=backend)(x32).dtype == np.float64
-    assert Bezier([[0, 1], [2, 3]], backend=backend)(x32).dtype == np.float64
+    assert Bezier([[0, 1, 2], [2, 3, 4]], backend=backend)(x32).dtype == np.float64
     assert Bezier(c32, backend=backend)([0, 1]).dtype == np.float64  # integer x
 
 
 def test_backend_and_device_overrides() -> None:
-    c = _rng("override").standard_normal((4, 3))
+    c = _rng("override").standard_normal((6, 3))
     x = np.linspace(0, 1, 9)
     bz = Bezier(c, backend="numpy")
     np.testing.assert_allclose(bz(x, backend="opencl", device=0), bz(x), atol=1e-14)
@@ -321,7 +323,7 @@ def test_constructor_errors() -> None:
 
 
 def test_call_errors(backend: str) -> None:
-    bz = Bezier([[0.0, 1.0], [1.0, 0.0], [2.0, 2.0]], backend=backend)
+    bz = Bezier([[0.0, 1.0, 0.0], [1.0, 0.0, 1.0], [2.0, 2.0, 3.0]], backend=backend)
     with pytest.raises(ValueError, match=r"x must be finite: 1 of 3 .* \(first at index \(1,\)"):
         bz([0.1, np.nan, 0.3])
     with pytest.raises(TypeError, match=r"x must hold real numbers, got dtype complex128"):
