@@ -192,6 +192,26 @@ def grid_interpolate_cl(
     return _evaluate(prep, x, outside, device=device, chunk=chunk, stats=stats, count=False)[0]
 
 
+def _column_range(xf: np.ndarray, block: int = 64) -> tuple[np.ndarray, np.ndarray]:
+    """Per-column min and max of ``xf`` (m, N), m > 0.
+
+    numpy reduces a C-ordered (m, 3) array along axis 0 slowly (one narrow row at a time);
+    viewing it as (m / block, block * N) makes the reduction vectorise (about 10x faster).
+    """
+    m, n = xf.shape
+    full = m - m % block
+    lo = np.full(n, np.inf, dtype=xf.dtype)
+    hi = np.full(n, -np.inf, dtype=xf.dtype)
+    if full:
+        a = xf[:full].reshape(-1, block * n)
+        lo = a.min(axis=0).reshape(block, n).min(axis=0)
+        hi = a.max(axis=0).reshape(block, n).max(axis=0)
+    if full < m:
+        lo = np.minimum(lo, xf[full:].min(axis=0))
+        hi = np.maximum(hi, xf[full:].max(axis=0))
+    return lo, hi
+
+
 def _evaluate(
     prep: _PreparedGrid,
     x: np.ndarray,
@@ -208,9 +228,10 @@ def _evaluate(
     n_out = -1
     if outside == "raise" or count:
         n_out = 0
-        if xf.shape[0] and (
-            (xf.min(axis=0) < prep.nodes[prep.meta[:, 0]]).any()
-            or (xf.max(axis=0) > prep.nodes[prep.meta[:, 0] + prep.meta[:, 2] - 1]).any()
+        lo, hi = _column_range(xf) if xf.shape[0] else (None, None)
+        if lo is not None and (
+            (lo < prep.nodes[prep.meta[:, 0]]).any()
+            or (hi > prep.nodes[prep.meta[:, 0] + prep.meta[:, 2] - 1]).any()
         ):  # only then build the per-point mask
             mask = outside_mask(prep.axes, xf)
             if outside == "raise":

@@ -19,7 +19,7 @@ from hypothesis import strategies as st
 from scipy.interpolate import RegularGridInterpolator
 
 from clinterp import GridInterpolator, OutsideDomainError
-from clinterp.grid import _prepare, _run, grid_interpolate_cl
+from clinterp.grid import _column_range, _prepare, _run, grid_interpolate_cl
 from clinterp.reference.linear import check_grid, grid_interpolate
 
 pytestmark = pytest.mark.kernel
@@ -286,6 +286,13 @@ def test_sizes_and_chunks(backend: str, dtype: type, m: int) -> None:
     ref = grid_interpolate(axes, values, x)
     assert np.array_equal(got, f(x))  # chunking never changes a result
     check(got, ref, dtype, float(np.abs(values).max()), 2)
+
+
+@pytest.mark.parametrize("m", [1, 63, 64, 65, 200])
+def test_column_range(m: int) -> None:
+    x = np.random.default_rng(m).normal(size=(m, 3))
+    lo, hi = _column_range(x)
+    assert np.array_equal(lo, x.min(axis=0)) and np.array_equal(hi, x.max(axis=0))
 
 
 def test_empty_value_shape(backend: str) -> None:
