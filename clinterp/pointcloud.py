@@ -33,7 +33,8 @@ per chunk that is at most about ``192 * chunk`` bytes for float64 points (``3 * 
 array, up to 8 such arrays; 192 MiB for the default ``chunk = 2**20``) on top of the
 interpreter, numpy, pyopencl and the OpenCL runtime (about 90-130 MiB with PoCL), independent of
 the file size. Measured (tests/test_pointcloud.py, slow): a 5e7-point float64 ``.npy``
-(1144 MiB in, 1144 MiB out) is corrected with a peak RSS of 336 MiB at the default chunk. Text
+(1144 MiB in, 1144 MiB out) is corrected with a peak RSS of 212 MiB at the default chunk, 92 MiB
+of which was resident before streaming began (about 120 bytes per chunk point). Text
 formats add the parsed lines of one chunk (about 0.5 kB per point). Output is written to a
 temporary file next to the target and renamed over it at the end, so an interrupted or failed
 run leaves no partial output.

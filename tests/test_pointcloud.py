@@ -329,7 +329,7 @@ class OffsetAffine(Affine):
 
 
 @pytest.mark.parametrize(("ext_in", "ext_out"), [(".las", ".las"), (".laz", ".laz"),
-                                                 (".las", ".laz")])
+                                                 (".laz", ".las"), (".las", ".laz")])
 def test_las_fields_and_header_survive(tmp_path: Path, ext_in: str, ext_out: str) -> None:
     src, dst = tmp_path / f"in{ext_in}", tmp_path / f"out{ext_out}"
     before = _make_las(src, 500)
@@ -531,13 +531,20 @@ def test_write_points_validation(tmp_path: Path) -> None:
 
 _RSS_SCRIPT = textwrap.dedent(
     """
-    import sys, time, numpy as np, clinterp
+    import sys, numpy as np, clinterp
     from clinterp import pointcloud as pc
+
+    def status(key):  # this program's own figures (a fresh mm since exec), in KiB
+        with open("/proc/self/status") as f:
+            return next(int(ln.split()[1]) for ln in f if ln.startswith(key + ":"))
+
     rng = np.random.default_rng(1)
     truth = rng.uniform(-200, 200, (2000, 3))
     m = clinterp.fit_distortion(truth * 1.01 + 0.5, truth, degree=5)
+    m.correct(truth[:10])  # fit and kernel build happen before streaming
+    now, hwm0 = status("VmRSS"), status("VmHWM")
     res = pc.correct_file(m, sys.argv[1], sys.argv[2], chunk=int(sys.argv[3]))
-    print(res.n_points, res.seconds, res.points_per_second)
+    print(res.n_points, res.seconds, res.points_per_second, now, hwm0, status("VmHWM"))
     """
 )
 
@@ -545,7 +552,12 @@ _RSS_SCRIPT = textwrap.dedent(
 @pytest.mark.slow
 @pytest.mark.kernel
 def test_bounded_memory_on_large_npy(tmp_path: Path) -> None:
-    """5e7 float64 points (1.2 GB in, 1.2 GB out): peak RSS stays far below the file size."""
+    """5e7 float64 points (1.2 GB in, 1.2 GB out): peak RSS stays far below the file size.
+
+    ``getrusage(RUSAGE_CHILDREN).ru_maxrss`` is recorded as well, but on Linux it starts from
+    the forking parent's RSS (exec keeps the old address space's high-water mark), i.e. it
+    includes this pytest process; the child's own ``VmHWM`` is the figure for the bound.
+    """
     n, block = 50_000_000, 5_000_000
     src = tmp_path / "big.npy"
     with open(src, "wb") as f:
@@ -556,19 +568,33 @@ def test_bounded_memory_on_large_npy(tmp_path: Path) -> None:
     script = tmp_path / "run.py"
     script.write_text(_RSS_SCRIPT)
     chunk = 1 << 20
-    before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
     out = subprocess.run([sys.executable, str(script), str(src), str(tmp_path / "out.npy"),
                           str(chunk)], capture_output=True, text=True, check=True)
-    peak_mib = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
-    npts, secs, rate = out.stdout.split()
+    children_mib = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+    npts, secs, rate, now, hwm0, hwm = out.stdout.split()
     assert int(npts) == n
+    now_mib, hwm0_mib, peak_mib = int(now) / 1024, int(hwm0) / 1024, int(hwm) / 1024
     size_mib = src.stat().st_size / 2**20
-    print(f"\n5e7-point npy ({size_mib:.0f} MiB): peak RSS {peak_mib:.0f} MiB, "
+    print(f"\n5e7-point npy ({size_mib:.0f} MiB in and out, chunk {chunk}): peak RSS "
+          f"{peak_mib:.0f} MiB (VmHWM; {now_mib:.0f} MiB resident and {hwm0_mib:.0f} MiB peak "
+          f"before streaming; RUSAGE_CHILDREN {children_mib:.0f} MiB incl. the parent at fork), "
           f"{float(secs):.1f} s, {float(rate) / 1e6:.2f} Mpoints/s")
-    assert before <= peak_mib * 1024
-    # the documented bound: ~130 MiB of runtime (256 allowed) + 192 bytes per chunk point
-    bound_mib = 256 + 192 * chunk / 2**20
+    assert children_mib >= peak_mib * 0.99
+    # the documented bound: what was resident + 192 bytes per chunk point (+ 32 MiB slack)
+    bound_mib = max(hwm0_mib, now_mib + 192 * chunk / 2**20 + 32)
     assert peak_mib < bound_mib, f"peak RSS {peak_mib:.0f} MiB > bound {bound_mib:.0f} MiB"
+    assert peak_mib < size_mib / 3
     got = np.load(tmp_path / "out.npy", mmap_mode="r")
     assert got.shape == (n, 3)
     assert np.isfinite(got[-1000:]).all()
+
+
+def test_progress_bar_only_when_asked_or_on_a_terminal(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    np.save(tmp_path / "a.npy", _points(300))
+    pc.correct_file(Affine(), tmp_path / "a.npy", tmp_path / "b.npy", chunk=100)
+    assert capsys.readouterr().err == ""  # stderr is not a terminal here
+    pc.correct_file(Affine(), tmp_path / "a.npy", tmp_path / "b.npy", chunk=100, progress=True)
+    err = capsys.readouterr().err
+    assert "a.npy" in err and "300/300" in err
