@@ -13,7 +13,8 @@
  *
  * Layout. A work-item owns VW consecutive points, i.e. VW*DIM consecutive output values, which
  * it computes as DIM vectors of VW lanes: lane i of vector k is output slot s = k*VW + i, i.e.
- * component s % DIM of point s / DIM. Each lane runs de Casteljau on its own component, so no
+ * component s % DIM of point s / DIM; its parameters are shuffle(x_block, (k*VW + iota) / DIM),
+ * one permutation of the block's x. Each lane runs de Casteljau on its own component, so no
  * lane is wasted for any DIM, and the results are written with plain contiguous vector stores
  * (no interleaving of per-component vectors, which was the bottleneck for DIM = 3).
  *

@@ -369,3 +369,20 @@ def test_split_and_elevate(backend: str, s: float) -> None:
     np.testing.assert_allclose(up(t), _bpoly(c, t), atol=1e-13)
     with pytest.raises(ValueError, match=r"s must have 0 dimension\(s\), got shape \(2,\)"):
         bz.split([0.1, 0.2])
+
+
+@pytest.mark.parametrize("vw", [1, 2])
+def test_kernel_narrow_lanes(vw: int) -> None:
+    # the host picks 4..16 lanes; the kernel also supports 1 and 2 (scalar / narrow devices)
+    from clinterp import engine
+    from clinterp.bezier import _slot_table
+
+    rng = _rng("lanes", vw)
+    c = rng.standard_normal((6, 3))
+    x = rng.random(2 * vw + 1)
+    rt = engine.get_runtime()
+    prog = rt.program("bezier", np.float64, {"N": 5, "DIM": 3, "VW": vw})
+    (out,) = engine.launch(rt, prog, "bezier_eval", n=x.size, inputs=[x],
+                           outputs=[((3,), np.float64)], consts=[_slot_table(c, vw)],
+                           points_per_item=vw, chunk=vw + 1)
+    np.testing.assert_allclose(out, _bpoly(c, x), rtol=0, atol=1e-13)
