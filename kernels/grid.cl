@@ -90,7 +90,8 @@ kernel void grid_eval(const int n,
             i = b;
         }
         t[k] = (xk - a[i]) * rh[coff + i];
-        t[k] = (xk == a[i + 1]) ? REAL(1) : t[k]; /* the last node exactly despite rounded rh */
+        /* the last node exactly despite the rounded rh (every other node gets t = 0 exactly) */
+        t[k] = (xk == hi) ? REAL(1) : t[k];
         base += i * stride[k];
     }
     int off[NC];
