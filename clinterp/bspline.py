@@ -30,6 +30,9 @@ _PPI = {4: 16, 8: 8}
 #: fixed work-group size: PoCL specialises (compiles) a kernel per work-group size, so letting it
 #: choose one per launch size would recompile for almost every new number of points
 _LOCAL_SIZE = 64
+#: compile the portable vector path even where AVX-512 gathers exist (tests use it to check the
+#: path that GPUs and Oclgrind take, on PoCL)
+_FORCE_GENERIC = False
 
 
 def _check_extrapolate(extrapolate: Any) -> bool:
@@ -140,7 +143,10 @@ def bspline_evaluate_cl(
     first, last = rng
     cr = np.ascontiguousarray(cd.reshape(cd.shape[0], dim), dtype=dt)
     ppi = _PPI[dt.itemsize] if rt.is_cpu else 1
-    prog = rt.program("bspline", dt, {"K": kd, "DIM": dim, "PPI": ppi})
+    defines = {"K": kd, "DIM": dim, "PPI": ppi}
+    if _FORCE_GENERIC:
+        defines["BSP_GENERIC"] = 1
+    prog = rt.program("bspline", dt, defines)
     (out,) = engine.launch(
         rt,
         prog,

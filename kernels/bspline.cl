@@ -11,6 +11,8 @@
  *   branchless bisection whose trip count depends on m only (uniform across work-items), so
  *   every point gets t[i] < t[i+1] and de Boor never divides by zero;
  *   extrap = 0: points outside [lo, hi] give NaN.
+ * With PPI > 1 on an AVX-512 CPU (PoCL defines __AVX512F__) the lanes are loaded with hardware
+ * gathers; -DBSP_GENERIC=1 forces the portable lane-by-lane form that other devices use.
  */
 #ifndef K
 #error "K (degree) must be defined"
@@ -141,12 +143,12 @@ kernel void bspline_eval(const int n,
 #endif
 #define IV CAT(int, PPI)
 #define VLOADR CAT(vload, PPI)
-#if defined(__AVX512F__) && !REAL_IS_DOUBLE && PPI == 16
+#if defined(__AVX512F__) && !REAL_IS_DOUBLE && PPI == 16 && !defined(BSP_GENERIC)
 /* PoCL on an AVX-512 CPU: hardware gathers/scatters (the generic lane-by-lane form below
    compiles to scalar loads and inserts). Other devices, and Oclgrind, take the generic path. */
 #define GATHER(p, iv) __builtin_ia32_gathersiv16sf((float16)(0.0f), (p), (iv), (ushort)0xffff, 4)
 #define SCATTER_AVX(p, iv, v) __builtin_ia32_scattersiv16sf((p), (ushort)0xffff, (iv), (v), 4)
-#elif defined(__AVX512F__) && REAL_IS_DOUBLE && PPI == 8
+#elif defined(__AVX512F__) && REAL_IS_DOUBLE && PPI == 8 && !defined(BSP_GENERIC)
 #define GATHER(p, iv) __builtin_ia32_gathersiv8df((double8)(0.0), (p), (iv), (uchar)0xff, 8)
 #define SCATTER_AVX(p, iv, v) __builtin_ia32_scattersiv8df((p), (uchar)0xff, (iv), (v), 8)
 #elif PPI == 4
@@ -205,7 +207,7 @@ kernel void bspline_eval(const int n,
     IV cnt = base - (first + 1);
     if (m > 0) {
         const RV tv = GATHER(t, base);
-        cnt -= MASKI(tv <= xv); /* true is -1 in vector comparisons */
+        cnt = select(cnt, cnt + 1, MASKI(tv <= xv)); /* (no arithmetic on masks: Oclgrind) */
     }
     const IV i = (IV)first + cnt;
     const IV ci = (i - K) * DIM;

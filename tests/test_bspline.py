@@ -348,6 +348,22 @@ def test_sizes_and_chunks(dtype, m):
     assert s(np.zeros((2, 0), dtype=dtype)).shape == (2, 0, 3)
 
 
+@pytest.mark.parametrize("k", [0, 3])
+def test_portable_vector_path(dtype, k, monkeypatch):
+    # the lane-by-lane gathers that GPUs and Oclgrind compile, checked here on PoCL too
+    import clinterp.bspline as mod
+
+    monkeypatch.setattr(mod, "_FORCE_GENERIC", True)
+    rng = np.random.default_rng(12 + k)
+    n = 30
+    t = random_knots(rng, k, n)
+    c = rng.normal(size=(n, 3)).astype(dtype)
+    x = rng.uniform(-0.05, 1.05, size(203)).astype(dtype)
+    got = mod.bspline_evaluate_cl(t, c, k, x, extrapolate=False)
+    want = SciBSpline(t, c.astype(np.float64), k, extrapolate=False)(x.astype(np.float64))
+    check(got, want, dtype, k, np.abs(c).max())
+
+
 @pytest.mark.slow
 def test_million_points_cubic_3d(dtype):
     rng = np.random.default_rng(9)
