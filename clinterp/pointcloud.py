@@ -374,44 +374,51 @@ class _TextReader(CloudReader):
         return self._n
 
     def chunks(self, size: int = DEFAULT_FILE_CHUNK) -> Iterator[Chunk]:
-        delim, ncols, cols = self.delimiter, self.ncols, self.cols
         start = 0
         with self._open() as f:
             numbered = enumerate(islice(f, self._first_line - 1, None), self._first_line)
             while True:
-                rows: list[list[str]] = []
-                linenos: list[int] = []
-                for lineno, line in numbered:
-                    s = line.strip()
-                    if not s or s.startswith("#"):
-                        continue
-                    fields = s.split() if delim is None else s.split(delim)
-                    if len(fields) != ncols:
+                got = list(islice(numbered, size))
+                data = [(ln, t) for ln, line in got if (t := line.strip()) and t[0] != "#"]
+                if data:
+                    linenos = np.fromiter((d[0] for d in data), dtype=np.int64, count=len(data))
+                    xyz, rows = self._parse([d[1] for d in data], linenos)
+                    yield Chunk(start, xyz, rows, linenos)
+                    start += len(data)
+                if len(got) < size:
+                    return
+
+    def _parse(self, lines: list[str], linenos: np.ndarray) -> tuple[np.ndarray, Any]:
+        """Coordinates of stripped data lines, and their fields when there are extra columns."""
+        delim, ncols, cols = self.delimiter, self.ncols, self.cols
+        if ncols == 3:  # fast path: numpy's C parser; any problem -> the diagnosing path
+            try:
+                xyz = np.loadtxt(lines, delimiter=delim, dtype=np.float64, comments=None,
+                                 ndmin=2)
+            except ValueError:
+                pass
+            else:
+                if xyz.shape == (len(lines), 3):
+                    return xyz[:, cols], None
+        rows = [t.split() if delim is None else t.split(delim) for t in lines]
+        for i, r in enumerate(rows):
+            if len(r) != ncols:
+                raise ValueError(
+                    f"{self.path}: line {int(linenos[i])} has {len(r)} columns, expected "
+                    f"{ncols} (like line {self._first_line})"
+                )
+        try:
+            xyz = np.array([[r[c] for c in cols] for r in rows], dtype=np.float64)
+        except ValueError:
+            for r, ln in zip(rows, linenos):
+                for c in cols:
+                    if not _is_number(r[c]):
                         raise ValueError(
-                            f"{self.path}: line {lineno} has {len(fields)} columns, expected "
-                            f"{ncols} (like line {self._first_line})"
-                        )
-                    rows.append(fields)
-                    linenos.append(lineno)
-                    if len(rows) == size:
-                        break
-                if not rows:
-                    return
-                try:
-                    xyz = np.array([[r[c] for c in cols] for r in rows], dtype=np.float64)
-                except ValueError:
-                    for r, ln in zip(rows, linenos):
-                        for c in cols:
-                            if not _is_number(r[c]):
-                                raise ValueError(
-                                    f"{self.path}: line {ln}, column {c + 1}: cannot read "
-                                    f"{r[c].strip()!r} as a number"
-                                ) from None
-                    raise
-                yield Chunk(start, xyz, rows, np.asarray(linenos))
-                start += len(rows)
-                if len(rows) < size:
-                    return
+                            f"{self.path}: line {int(ln)}, column {c + 1}: cannot read "
+                            f"{r[c].strip()!r} as a number"
+                        ) from None
+            raise
+        return xyz, (rows if ncols > 3 else None)
 
     def passthrough_writer(self, path: Path) -> _Writer:
         return _TextWriter(path, self.delimiter, self.cols, self.preamble)
@@ -438,20 +445,22 @@ class _TextWriter(_Writer):
         self.sep = " " if delimiter is None else delimiter
         self.cols = cols
         self.fmt = _fmt(dtype)
+        self.spec = "%.9g" if np.dtype(dtype) == np.float32 else "%r"
         for line in preamble or ():
             self.f.write(line + "\n")
 
     def write(self, chunk: Chunk, xyz: np.ndarray) -> None:
-        fmt, sep = self.fmt, self.sep
-        vals = [[fmt(v) for v in row] for row in np.asarray(xyz).tolist()]
+        rows = np.asarray(xyz).tolist()
         if self.cols is None or chunk.raw is None:
-            self.f.write("".join(sep.join(r) + "\n" for r in vals))
+            line = self.sep.join([self.spec] * 3) + "\n"
+            self.f.write("".join(map(line.__mod__, map(tuple, rows))))
             return
+        fmt, sep = self.fmt, self.sep
         a, b, c = self.cols
         out = []
-        for fields, (vx, vy, vz) in zip(chunk.raw, vals):
+        for fields, (vx, vy, vz) in zip(chunk.raw, rows):
             fields = list(fields)
-            fields[a], fields[b], fields[c] = vx, vy, vz
+            fields[a], fields[b], fields[c] = fmt(vx), fmt(vy), fmt(vz)
             out.append(sep.join(fields) + "\n")
         self.f.write("".join(out))
 
