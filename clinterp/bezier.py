@@ -30,11 +30,14 @@ MAX_KERNEL_DEGREE = 64
 
 
 def _lanes(dtype: np.dtype, degree: int) -> int:
-    """Points per work-item: the vector width (one 512-bit register, fewer at high degree)."""
-    wide = 16 if dtype == np.float32 else 8
-    if degree > 16:
-        wide //= 2
-    return wide
+    """Points per work-item: the vector width (measured on PoCL, AVX-512, 2 cores).
+
+    float32: 16 lanes at every degree (at degree 30, 3-D: ~15-18 M points/s against ~11 with
+    8 lanes). float64: 8 lanes, 4 above degree 16 (degree 30: ~11 against ~7 M points/s).
+    """
+    if dtype == np.float32:
+        return 16
+    return 8 if degree <= 16 else 4
 
 
 def _slot_table(d: np.ndarray, vw: int) -> np.ndarray:
