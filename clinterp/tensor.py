@@ -111,6 +111,21 @@ def tensor_bernstein_evaluate_cl(
     outside = check_outside(outside)
     x = check_points(x, ndim)
     chunk = _check_chunk(chunk)
+    return _bernstein_cl(c, lo, hi, x, outside, device, chunk, stats)
+
+
+def _bernstein_cl(
+    c: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    x: np.ndarray,
+    outside: str,
+    device: Any,
+    chunk: int | None,
+    stats: dict | None,
+) -> np.ndarray:
+    """The kernel launch of :func:`tensor_bernstein_evaluate_cl` on validated arguments."""
+    ndim = lo.size
     degrees = tuple(s - 1 for s in c.shape[:ndim])
     vshape = c.shape[ndim:]
     nv = int(np.prod(vshape, dtype=np.int64))
@@ -129,12 +144,11 @@ def tensor_bernstein_evaluate_cl(
         defines[f"D{a}"] = d
     prog = rt.program("tensor", dtype, defines)
     lanes = 8 if dtype == np.float64 else 16
-    inputs = [xf]
     # the flags are written only when counting (np.empty: untouched pages cost nothing)
     outputs: list[tuple[tuple[int, ...], Any]] = [((nv,), dtype), ((), np.uint8)]
     box = np.concatenate([lo, hi]).astype(dtype)
     res = engine.launch(
-        rt, prog, "tensor_bernstein", n=n, inputs=inputs, outputs=outputs,
+        rt, prog, "tensor_bernstein", n=n, inputs=[xf], outputs=outputs,
         consts=[np.ascontiguousarray(c, dtype=dtype).reshape(-1), box],
         scalars=[np.int32(engine.OUTSIDE_CODES[outside]), np.int32(count)],
         chunk=chunk, points_per_item=lanes, local_size=_LOCAL_SIZE, stats=stats,
@@ -337,9 +351,7 @@ class TensorBernstein:
             xd = x.astype(result_dtype(x, self.c), copy=False)
             return vals, int(np.count_nonzero(outside_mask(xd, self.lo, self.hi)))
         stats: dict | None = {} if return_outside else None
-        vals = tensor_bernstein_evaluate_cl(
-            self.c, self.lo, self.hi, x, outside, device=device, chunk=chunk, stats=stats
-        )
+        vals = _bernstein_cl(self.c, self.lo, self.hi, x, outside, device, chunk, stats)
         if not return_outside:
             return vals
         assert stats is not None
