@@ -195,6 +195,11 @@ def test_fit_bad_input(data: dict[str, Path], tmp_path: Path) -> None:
     np.save(tmp_path / "flat.npy", flat)
     assert_user_error(run("fit", tmp_path / "flat.npy", data["truth"], "-o", out, "--degree",
                           "2"), r"degenerate box")
+    tilted = truth.copy()
+    tilted[:, 2] = tilted[:, 0] + 300.0  # a tilted plane: the box is 3-D, the samples are not
+    np.save(tmp_path / "tilted.npy", tilted)
+    r = run("fit", tmp_path / "tilted.npy", data["truth"], "-o", out, "--degree", "2")
+    assert_user_error(r, r"^clinterp fit: error: .*(rank|determine)")
     assert not out.exists()
 
 
@@ -256,6 +261,30 @@ def test_correct_in_place_and_same_file(model_file: Path, tmp_path: Path) -> Non
     assert r.returncode == 0, r.stderr
     np.testing.assert_array_equal(np.load(f), clinterp.load_model(model_file).correct(xyz))
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.npy"]
+
+
+def test_interrupted_correct_leaves_nothing(model_file: Path, tmp_path: Path) -> None:
+    """SIGINT in the middle of a run: status 130, one line, no OUTPUT, no temporary file."""
+    import signal
+    import time
+
+    src = tmp_path / "big.npy"
+    np.save(src, np.random.default_rng(6).uniform([-200, -200, 100], [200, 200, 500],
+                                                   (size(2_000_000, 20_000), 3)))
+    out = tmp_path / "out.npy"
+    proc = subprocess.Popen([sys.executable, "-m", "clinterp.cli", "correct", "-m", model_file,
+                             src, out, "--chunk", "2000"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=ENV)
+    deadline = time.monotonic() + 60
+    while not list(tmp_path.glob(".out.npy.*.part.npy")):
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline, "the temporary output never appeared"
+        time.sleep(0.005)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert err.strip() == "clinterp correct: interrupted"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["big.npy"]
 
 
 def test_correct_bad_input(model_file: Path, tmp_path: Path) -> None:
