@@ -43,7 +43,7 @@ __all__ = [
 MAX_KERNEL_NDIM = 4
 #: largest degree per axis the kernels are compiled for (loops are unrolled at compile time)
 MAX_KERNEL_DEGREE = 20
-#: largest number of value components (prod of the value shape) the kernels accept
+#: value components computed per launch; larger value shapes are split into groups of this size
 MAX_KERNEL_VALUES = 16
 
 
@@ -52,7 +52,7 @@ MAX_KERNEL_VALUES = 16
 _LOCAL_SIZE = 16
 
 
-def _check_kernel_shape(ndim: int, degrees: tuple[int, ...], nv: int) -> None:
+def _check_kernel_shape(ndim: int, degrees: tuple[int, ...]) -> None:
     if ndim > MAX_KERNEL_NDIM:
         raise ValueError(
             f"the OpenCL kernels support 1 to {MAX_KERNEL_NDIM} dimensions, got N={ndim}; "
@@ -64,11 +64,6 @@ def _check_kernel_shape(ndim: int, degrees: tuple[int, ...], nv: int) -> None:
                 f"the OpenCL kernels support degrees up to {MAX_KERNEL_DEGREE} per axis, got "
                 f"degree {d} on axis {a}; use backend='numpy'"
             )
-    if nv > MAX_KERNEL_VALUES:
-        raise ValueError(
-            f"the OpenCL kernels support at most {MAX_KERNEL_VALUES} value components, got "
-            f"{nv} (value shape product); use backend='numpy'"
-        )
 
 
 def _check_chunk(chunk: Any) -> int | None:
@@ -129,7 +124,7 @@ def _bernstein_cl(
     degrees = tuple(s - 1 for s in c.shape[:ndim])
     vshape = c.shape[ndim:]
     nv = int(np.prod(vshape, dtype=np.int64))
-    _check_kernel_shape(ndim, degrees, nv)
+    _check_kernel_shape(ndim, degrees)
     dtype = result_dtype(x, c)
     rt = engine.get_runtime(device)
     rt.check_dtype(dtype)
@@ -139,24 +134,52 @@ def _bernstein_cl(
         outside = "extrapolate"
     count = stats is not None
     n = xf.shape[0]
-    defines = {"KIND": 0, "NDIM": ndim, "NV": nv}
-    for a, d in enumerate(degrees):
-        defines[f"D{a}"] = d
-    prog = rt.program("tensor", dtype, defines)
     lanes = 8 if dtype == np.float64 else 16
-    # the flags are written only when counting (np.empty: untouched pages cost nothing)
-    outputs: list[tuple[tuple[int, ...], Any]] = [((nv,), dtype), ((), np.uint8)]
+    if stats is not None:
+        stats.update(kernel_s=0.0, chunks=0, chunk=0, n_outside=0)
+    if nv == 0 or n == 0:
+        if count and n:
+            assert stats is not None
+            stats["n_outside"] = int(np.count_nonzero(outside_mask(xf, lo, hi)))
+        return np.empty((*x.shape[:-1], *vshape), dtype=dtype)
     box = np.concatenate([lo, hi]).astype(dtype)
-    res = engine.launch(
-        rt, prog, "tensor_bernstein", n=n, inputs=[xf], outputs=outputs,
-        consts=[np.ascontiguousarray(c, dtype=dtype).reshape(-1), box],
-        scalars=[np.int32(engine.OUTSIDE_CODES[outside]), np.int32(count)],
-        chunk=chunk, points_per_item=lanes, local_size=_LOCAL_SIZE, stats=stats,
-    )
-    if count:
-        assert stats is not None
-        stats["n_outside"] = int(np.count_nonzero(res[1]))
-    return res[0].reshape((*x.shape[:-1], *vshape))
+    cf = c.astype(dtype, copy=False).reshape(-1, nv)
+    parts = []
+    for g, (v0, v1) in enumerate(_value_groups(nv)):
+        defines = {"KIND": 0, "NDIM": ndim, "NV": v1 - v0}
+        for a, d in enumerate(degrees):
+            defines[f"D{a}"] = d
+        prog = rt.program("tensor", dtype, defines)
+        # the flags are written only when counting (np.empty: untouched pages cost nothing)
+        outputs: list[tuple[tuple[int, ...], Any]] = [((v1 - v0,), dtype), ((), np.uint8)]
+        part_stats: dict = {}
+        res = engine.launch(
+            rt, prog, "tensor_bernstein", n=n, inputs=[xf], outputs=outputs,
+            consts=[np.ascontiguousarray(cf[:, v0:v1]).reshape(-1), box],
+            scalars=[np.int32(engine.OUTSIDE_CODES[outside]), np.int32(count and g == 0)],
+            chunk=chunk, points_per_item=lanes, local_size=_LOCAL_SIZE, stats=part_stats,
+        )
+        _merge_stats(stats, part_stats)
+        if count and g == 0:
+            assert stats is not None
+            stats["n_outside"] = int(np.count_nonzero(res[1]))
+        parts.append(res[0])
+    out = parts[0] if len(parts) == 1 else np.concatenate(parts, axis=1)
+    return out.reshape((*x.shape[:-1], *vshape))
+
+
+def _value_groups(nv: int) -> list[tuple[int, int]]:
+    """Split ``nv`` value components into launches of at most :data:`MAX_KERNEL_VALUES`."""
+    return [(v, min(nv, v + MAX_KERNEL_VALUES)) for v in range(0, nv, MAX_KERNEL_VALUES)]
+
+
+def _merge_stats(stats: dict | None, part: dict) -> None:
+    """Accumulate one launch's stats (kernel time, chunks) into the caller's dict."""
+    if stats is None:
+        return
+    stats["kernel_s"] = stats.get("kernel_s", 0.0) + part.get("kernel_s", 0.0)
+    stats["chunks"] = stats.get("chunks", 0) + part.get("chunks", 0)
+    stats["chunk"] = part.get("chunk", 0)
 
 
 def tensor_bspline_evaluate_cl(
@@ -196,29 +219,42 @@ def tensor_bspline_evaluate_cl(
     chunk = _check_chunk(chunk)
     vshape = c.shape[ndim:]
     nv = int(np.prod(vshape, dtype=np.int64))
-    _check_kernel_shape(ndim, ks, nv)
+    _check_kernel_shape(ndim, ks)
     dtype = result_dtype(x, c)
     rt = engine.get_runtime(device)
     rt.check_dtype(dtype)
     xf = x.reshape(-1, ndim).astype(dtype, copy=False)
-    defines = {"KIND": 1, "NDIM": ndim, "NV": nv}
     meta = np.zeros(3 * ndim, dtype=np.int32)
+    degrees = {}
     off = 0
     for a in range(ndim):
         n_a = c.shape[a]
         last = n_a - 1  # the last non-empty interval t[last] < t[last + 1]
         while t[a][last] == t[a][last + 1]:
             last -= 1
-        defines[f"BK{a}"] = ks[a]
+        degrees[f"BK{a}"] = ks[a]
         meta[3 * a : 3 * a + 3] = (n_a, last, off)
         off += t[a].size
-    prog = rt.program("tensor", dtype, defines)
+    if stats is not None:
+        stats.update(kernel_s=0.0, chunks=0, chunk=0)
+    if nv == 0 or xf.shape[0] == 0:
+        return np.empty((*x.shape[:-1], *vshape), dtype=dtype)
     knots = np.concatenate(t).astype(dtype)
-    (out,) = engine.launch(
-        rt, prog, "tensor_bspline", n=xf.shape[0], inputs=[xf], outputs=[((nv,), dtype)],
-        consts=[np.ascontiguousarray(c, dtype=dtype).reshape(-1), knots, meta],
-        scalars=[np.int32(bool(extrapolate))], chunk=chunk, local_size=_LOCAL_SIZE, stats=stats,
-    )
+    cf = c.astype(dtype, copy=False).reshape(-1, nv)
+    parts = []
+    for v0, v1 in _value_groups(nv):
+        part_stats: dict = {}
+        prog = rt.program("tensor", dtype, {"KIND": 1, "NDIM": ndim, "NV": v1 - v0, **degrees})
+        (part,) = engine.launch(
+            rt, prog, "tensor_bspline", n=xf.shape[0], inputs=[xf],
+            outputs=[((v1 - v0,), dtype)],
+            consts=[np.ascontiguousarray(cf[:, v0:v1]).reshape(-1), knots, meta],
+            scalars=[np.int32(bool(extrapolate))], chunk=chunk, local_size=_LOCAL_SIZE,
+            stats=part_stats,
+        )
+        _merge_stats(stats, part_stats)
+        parts.append(part)
+    out = parts[0] if len(parts) == 1 else np.concatenate(parts, axis=1)
     return out.reshape((*x.shape[:-1], *vshape))
 
 

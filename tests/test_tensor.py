@@ -356,6 +356,29 @@ def test_bernstein_kernel_twin_matches_reference(dtype):
         assert stats["n_outside"] == int(((x < lo) | (x > hi)).any(axis=1).sum())
 
 
+@pytest.mark.parametrize("vshape", [(17,), (5, 7), (0,), (2, 0)], ids=str)
+def test_value_shapes_beyond_one_launch_and_empty(backend, dtype, vshape):
+    """More than MAX_KERNEL_VALUES (16) components run in several launches; empty values too."""
+    rng = np.random.default_rng(4)
+    c, lo, hi, x = _problem((2, 3), vshape, dtype, 41, rng)
+    got, cnt = TensorBernstein(c, lo, hi, backend=backend)(x, return_outside=True)
+    assert got.shape == (41, *vshape) and got.dtype == dtype
+    assert cnt == int(((x < lo) | (x > hi)).any(axis=1).sum())
+    want = NdBSpline(_bezier_knots((2, 3), lo, hi), c.astype(np.float64), (2, 3))(
+        x.astype(np.float64)) if c.size else np.zeros((41, *vshape))
+    assert_close(got, want, "tensor_bernstein", dtype,
+                 scale=_bernstein_scale(c, lo, hi, x, (2, 3)) if c.size else 1.0, ndim=2,
+                 dsum=5, ratio=_ratio(lo, hi))
+    t, cb, xb = _bspline_problem(((1, 2), (3, 4), vshape, "clamped"), dtype, 23, rng)
+    gotb = TensorBSpline(t, cb, (1, 2), backend=backend)(xb)
+    assert gotb.shape == (23, *vshape)
+    if cb.size:
+        wantb = NdBSpline(t, cb.astype(np.float64), (1, 2))(xb.astype(np.float64))
+        scale, ratio = _bspline_scale_amp(t, cb, (1, 2), xb)
+        assert_close(gotb, wantb, "tensor_bspline", dtype, scale=scale, ndim=2, ksum=3,
+                     ratio=ratio)
+
+
 @pytest.mark.slow
 def test_bernstein_one_million_points_3d_degree5(dtype):
     n = size(10**6)
@@ -618,8 +641,6 @@ def test_bernstein_kernel_limits():
     np.testing.assert_allclose(p5(x5, backend="numpy"), 1.0)
     with pytest.raises(ValueError, match=r"degrees up to 20 per axis, got degree 21 on axis 0"):
         TensorBernstein(np.ones((22, 2)))(np.zeros((1, 2)))
-    with pytest.raises(ValueError, match=r"at most 16 value components, got 17"):
-        TensorBernstein(np.ones((2, 17)), ndim=1)(np.zeros((1, 1)))
     with pytest.raises(ValueError, match=r"x must have shape"):
         tensor_bernstein_evaluate_cl(np.ones((2, 2)), [0, 0], [1, 1], np.zeros((3, 3)))
 
