@@ -734,6 +734,8 @@ class _LasReader(CloudReader):
 
     def chunks(self, size: int = DEFAULT_FILE_CHUNK) -> Iterator[Chunk]:
         start = 0
+        if self.n == 0:
+            return
         self._reader.seek(0)
         for pts in self._reader.chunk_iterator(size):
             m = len(pts)
@@ -1105,6 +1107,9 @@ def correct_file(
         )
     t0 = time.perf_counter()
     reader = _READERS[src_fmt](src)
+    if src_fmt != "text" and reader.n == 0:  # text files with no points fail when opened
+        reader.close()
+        raise ValueError(f"input {str(src)!r} holds no points")
     atom: _AtomicOutput | None = None
     writer: _Writer | None = None
     bar = None
@@ -1148,8 +1153,6 @@ def correct_file(
                 bar.update(len(c.xyz))
         writer.close()
         writer = None
-        if same and src_fmt == "text" and n_done == 0:
-            raise ValueError(f"input {str(src)!r} holds no points")
         reader.close()
         atom.commit()
     except BaseException:

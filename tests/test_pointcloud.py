@@ -514,6 +514,24 @@ def test_nonfinite_coordinates(tmp_path: Path, ext: str) -> None:
     _no_leftovers(tmp_path)
 
 
+@pytest.mark.parametrize("ext", [".npy", ".ply", ".las"])
+def test_empty_input(tmp_path: Path, ext: str) -> None:
+    f = tmp_path / f"empty{ext}"
+    if ext == ".npy":
+        np.save(f, np.zeros((0, 3)))
+    elif ext == ".ply":
+        PlyData([PlyElement.describe(np.zeros(0, dtype=[("x", "f4"), ("y", "f4"), ("z", "f4")]),
+                                     "vertex")]).write(str(f))
+    else:
+        laspy.LasData(laspy.LasHeader(point_format=0, version="1.2")).write(str(f))
+    with pytest.raises(ValueError, match=r"holds no points"):
+        pc.read_points(f)
+    with pytest.raises(ValueError, match=r"input '.*empty\.\w+' holds no points"):
+        pc.correct_file(Affine(), f, tmp_path / "out.npy")
+    assert not (tmp_path / "out.npy").exists()
+    _no_leftovers(tmp_path)
+
+
 def test_write_points_validation(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match=r"xyz must have shape \(N, 3\), got \(3, 2\)"):
         pc.write_points(tmp_path / "a.npy", np.zeros((3, 2)))
