@@ -155,6 +155,26 @@ def test_fit_plot(data: dict[str, Path], tmp_path: Path) -> None:
     assert img[..., :3].std() > 0.05  # not a blank canvas
 
 
+def test_missing_optional_packages(data: dict[str, Path], tmp_path: Path) -> None:
+    """Without matplotlib / plyfile: one line naming the extra to install, nothing written."""
+    fake = tmp_path / "fake"
+    for mod in ("matplotlib", "plyfile"):
+        (fake / mod).mkdir(parents=True)
+        (fake / mod / "__init__.py").write_text(f"raise ImportError('No module named {mod}')\n")
+    env = {**ENV, "PYTHONPATH": os.pathsep.join([str(fake), ENV.get("PYTHONPATH", "")])}
+    base = [sys.executable, "-m", "clinterp.cli"]
+    r = subprocess.run([*base, "fit", data["measured"], data["truth"], "-o", tmp_path / "m.npz",
+                        "--plot", tmp_path / "p.png"], capture_output=True, text=True, env=env)
+    assert_user_error(r, r"--plot needs matplotlib, which is not installed; install it with "
+                         r"`pip install 'clinterp\[plot\]'`")
+    (tmp_path / "a.ply").write_bytes(b"ply\n")
+    r = subprocess.run([*base, "fit", tmp_path / "a.ply", data["truth"], "-o", tmp_path / "m.npz"],
+                       capture_output=True, text=True, env=env)
+    assert_user_error(r, r"plyfile is needed for this file format; install it with "
+                         r"`pip install 'clinterp\[io\]'`")
+    assert not (tmp_path / "m.npz").exists() and not (tmp_path / "p.png").exists()
+
+
 def test_fit_bspline(data: dict[str, Path], tmp_path: Path) -> None:
     r = run("fit", data["measured"], data["truth"], "-o", tmp_path / "b.npz", "--basis",
             "bspline", "--degree", "2", "--margin", "0.01", "--folds", "0")
