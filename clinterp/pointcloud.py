@@ -477,16 +477,16 @@ def _ply_header(path: Path) -> tuple[Any, int, bytes]:
         head = f.read(1 << 16)
         if not head.startswith(b"ply"):
             raise ValueError(f"{path}: not a PLY file (it does not start with 'ply')")
-        end = head.find(b"end_header")
+        end = head.find(b"\nend_header")
         while end < 0 and len(head) < (1 << 24):
             more = f.read(1 << 16)
             if not more:
                 break
             head += more
-            end = head.find(b"end_header")
+            end = head.find(b"\nend_header")
         if end < 0:
             raise ValueError(f"{path}: PLY header has no end_header line")
-        nl = head.find(b"\n", end)
+        nl = head.find(b"\n", end + 1)
         if nl < 0:
             raise ValueError(f"{path}: PLY header is truncated after end_header")
         offset = nl + 1
