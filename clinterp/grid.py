@@ -46,6 +46,10 @@ UNIFORM_RTOL = 0.01
 
 _INT_MAX = 2**31 - 1
 
+#: fixed work-group size: PoCL compiles one work-group function per local size, so leaving the
+#: choice to it (it varies with the number of points) would recompile for new sizes
+_LOCAL_SIZE = 64
+
 
 @dataclass(frozen=True)
 class _PreparedGrid:
@@ -150,6 +154,7 @@ def _run(
         outputs=[((prep.vsize,), prep.dtype)],
         consts=[prep.nodes, prep.rh, prep.values, prep.meta, prep.unif],
         chunk=chunk,
+        local_size=_LOCAL_SIZE,
         stats=stats,
     )
     return out
