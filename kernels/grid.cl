@@ -37,7 +37,7 @@
 #define BSTEPS 0
 #endif
 #define NC (1 << N)
-#define META 5 /* per axis: node offset, cell offset, length, value stride, uniform flag */
+#define META 5 /* per axis: node offset, cell offset, length, value stride, uniform flag (= UNI bit) */
 
 kernel void grid_eval(const int n,
                       global const real_t *restrict x,      /* (n, N) points */
