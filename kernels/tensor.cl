@@ -75,6 +75,8 @@ typedef CAT(int, LANES) mask_t;
 #define VSTORE CAT(vstore, LANES)
 #define CONVERT_FLAG CAT(convert_uchar, LANES)
 #define UNROLL _Pragma("unroll")
+/* acc = a*b for the first term (i == 0, a constant after unrolling), else acc + a*b (FMA) */
+#define ACC(acc, i, a, b) acc = (i) == 0 ? (a) * (b) : (acc) + (a) * (b)
 
 /* De-interleave three consecutive vectors r0|r1|r2 of (x, y, z) rows into x, y, z lanes with
  * compile-time swizzles (the shuffle()/shuffle2() builtins are out-of-line calls on PoCL). */
@@ -178,39 +180,41 @@ kernel void tensor_bernstein(const int n, X_ARGS, global real_t *restrict out,
     BERNSTEIN(b3, D3, u[3]);
 #endif
 
-    /* ---- contraction, last axis first (fully unrolled: coefficient offsets are constants) ---- */
+    /* ---- contraction, last axis first (fully unrolled: coefficient offsets are constants; the
+     * first term of each sum is a plain product, which saves a broadcast per sum) ---- */
     vec_t acc0[NV];
     UNROLL for (int v = 0; v < NV; ++v) acc0[v] = (vec_t)(REAL(0));
     UNROLL for (int i0 = 0; i0 < K0; ++i0) {
 #if NDIM == 1
-        UNROLL for (int v = 0; v < NV; ++v) acc0[v] += coef[i0 * NV + v] * b0[i0];
+        UNROLL for (int v = 0; v < NV; ++v) ACC(acc0[v], i0, coef[i0 * NV + v], b0[i0]);
 #else
         vec_t acc1[NV];
         UNROLL for (int v = 0; v < NV; ++v) acc1[v] = (vec_t)(REAL(0));
         UNROLL for (int i1 = 0; i1 < K1; ++i1) {
 #if NDIM == 2
             UNROLL for (int v = 0; v < NV; ++v)
-                acc1[v] += coef[(i0 * K1 + i1) * NV + v] * b1[i1];
+                ACC(acc1[v], i1, coef[(i0 * K1 + i1) * NV + v], b1[i1]);
 #else
             vec_t acc2[NV];
             UNROLL for (int v = 0; v < NV; ++v) acc2[v] = (vec_t)(REAL(0));
             UNROLL for (int i2 = 0; i2 < K2; ++i2) {
 #if NDIM == 3
                 UNROLL for (int v = 0; v < NV; ++v)
-                    acc2[v] += coef[((i0 * K1 + i1) * K2 + i2) * NV + v] * b2[i2];
+                    ACC(acc2[v], i2, coef[((i0 * K1 + i1) * K2 + i2) * NV + v], b2[i2]);
 #else
                 vec_t acc3[NV];
                 UNROLL for (int v = 0; v < NV; ++v) acc3[v] = (vec_t)(REAL(0));
                 UNROLL for (int i3 = 0; i3 < K3; ++i3)
                     UNROLL for (int v = 0; v < NV; ++v)
-                        acc3[v] += coef[(((i0 * K1 + i1) * K2 + i2) * K3 + i3) * NV + v] * b3[i3];
-                UNROLL for (int v = 0; v < NV; ++v) acc2[v] += acc3[v] * b2[i2];
+                        ACC(acc3[v], i3, coef[(((i0 * K1 + i1) * K2 + i2) * K3 + i3) * NV + v],
+                            b3[i3]);
+                UNROLL for (int v = 0; v < NV; ++v) ACC(acc2[v], i2, acc3[v], b2[i2]);
 #endif
             }
-            UNROLL for (int v = 0; v < NV; ++v) acc1[v] += acc2[v] * b1[i1];
+            UNROLL for (int v = 0; v < NV; ++v) ACC(acc1[v], i1, acc2[v], b1[i1]);
 #endif
         }
-        UNROLL for (int v = 0; v < NV; ++v) acc0[v] += acc1[v] * b0[i0];
+        UNROLL for (int v = 0; v < NV; ++v) ACC(acc0[v], i0, acc1[v], b0[i0]);
 #endif
     }
 
