@@ -39,6 +39,11 @@ _BLOCK = 8192
 def check_box(lo: ArrayLike, hi: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     """Validate a box: ``lo`` and ``hi`` 1-D of the same length >= 1, finite, ``lo < hi``.
 
+    Parameters
+    ----------
+    lo, hi : array_like, shape (N,)
+        Lower and upper corners.
+
     Returns
     -------
     lo, hi : ndarray
@@ -61,7 +66,22 @@ def check_box(lo: ArrayLike, hi: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
 
 
 def check_points(x: ArrayLike, ndim: int, dtype: np.dtype | None = None) -> np.ndarray:
-    """Validate evaluation points: shape ``(..., ndim)``, real, finite."""
+    """Validate evaluation points: shape ``(..., ndim)``, real, finite.
+
+    Parameters
+    ----------
+    x : array_like
+        The points.
+    ndim : int
+        Required length of the last axis.
+    dtype : dtype, optional
+        Target dtype (default: float32 stays float32, anything else becomes float64).
+
+    Returns
+    -------
+    ndarray
+        ``x`` as a floating array (a view when no conversion was needed).
+    """
     x = as_real_array(x, "x", dtype=dtype, finite=False)
     if x.ndim == 0 or x.shape[-1] != ndim:
         raise ValueError(
@@ -81,9 +101,21 @@ def check_points(x: ArrayLike, ndim: int, dtype: np.dtype | None = None) -> np.n
 
 
 def outside_mask(x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """Boolean mask of the points of ``x`` (shape ``(..., N)``) outside the closed box.
+    """Boolean mask of the points of ``x`` outside the closed box ``[lo, hi]``.
 
     The comparison is done in ``x``'s dtype (the box rounded to it), as the kernels do.
+
+    Parameters
+    ----------
+    x : ndarray, shape (..., N)
+        Points.
+    lo, hi : ndarray, shape (N,)
+        The box.
+
+    Returns
+    -------
+    ndarray of bool
+        Shape ``x.shape[:-1]``.
     """
     lo_ = lo.astype(x.dtype)
     hi_ = hi.astype(x.dtype)
@@ -91,7 +123,20 @@ def outside_mask(x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
 
 
 def raise_if_outside(x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> None:
-    """Raise :class:`OutsideDomainError` (count, first flat index) if any point is outside."""
+    """Raise :class:`~clinterp.errors.OutsideDomainError` if any point is outside the box.
+
+    Parameters
+    ----------
+    x : ndarray, shape (..., N)
+        Points.
+    lo, hi : ndarray, shape (N,)
+        The box.
+
+    Raises
+    ------
+    OutsideDomainError
+        With ``count`` (points outside) and ``first_index`` (flat index of the first one).
+    """
     flat = x.reshape(-1, x.shape[-1])
     if flat.shape[0] == 0:
         return
@@ -233,7 +278,26 @@ def tensor_bspline_evaluate(
 def check_bspline_args(
     t: tuple[ArrayLike, ...] | list[ArrayLike], c: ArrayLike, k: int | tuple[int, ...]
 ) -> tuple[tuple[np.ndarray, ...], np.ndarray, tuple[int, ...]]:
-    """Validate ``(t, c, k)`` of a tensor-product B-spline (float64 knots, int degrees)."""
+    """Validate ``(t, c, k)`` of a tensor-product B-spline.
+
+    Parameters
+    ----------
+    t : sequence of N array_like
+        Knot vectors, ``len(t[a]) == c.shape[a] + k[a] + 1``.
+    c : array_like
+        Coefficients, at least N dimensions.
+    k : int or sequence of N int
+        Degrees.
+
+    Returns
+    -------
+    t : tuple of ndarray
+        float64 knots.
+    c : ndarray
+        The coefficients as a floating array.
+    k : tuple of int
+        One degree per axis.
+    """
     if isinstance(t, np.ndarray) or not isinstance(t, (tuple, list)):
         raise TypeError(
             f"t must be a tuple of N knot vectors (one per axis), got {type(t).__name__}"
