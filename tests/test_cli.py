@@ -27,11 +27,24 @@ ENV = {**os.environ, "PYTHONWARNINGS": "ignore"}
 ENV.pop("CLINTERP_DEBUG", None)
 
 
+_OG_RUNS = iter(range(10**9))
+
+
 def run(*args: str, cwd: Path | None = None, script: bool = False) -> subprocess.CompletedProcess:
     exe = [str(Path(sys.executable).parent / "clinterp")] if script else [
         sys.executable, "-m", "clinterp.cli"]
-    return subprocess.run([*exe, *map(str, args)], capture_output=True, text=True, cwd=cwd,
-                          env=ENV, timeout=300)
+    env = ENV
+    og = os.environ.get("CLINTERP_OCLGRIND_LOG")
+    if og:  # under Oclgrind: each command gets its own log (a shared one would be truncated)
+        log = Path(f"{og}.cli{next(_OG_RUNS)}")
+        env = {**ENV, "OCLGRIND_LOG": str(log)}
+    r = subprocess.run([*exe, *map(str, args)], capture_output=True, text=True, cwd=cwd,
+                       env=env, timeout=600)
+    if og and log.exists():
+        text = log.read_text()
+        log.unlink()
+        assert not text.strip(), f"Oclgrind reported errors in clinterp {args}:\n{text[:4000]}"
+    return r
 
 
 def assert_user_error(r: subprocess.CompletedProcess, pattern: str) -> None:
