@@ -49,6 +49,8 @@ _INT_MAX = 2**31 - 1
 #: fixed work-group size: PoCL compiles one work-group function per local size, so leaving the
 #: choice to it (it varies with the number of points) would recompile for new sizes
 _LOCAL_SIZE = 64
+#: work-group size (in work-items of 16 points) of the AVX-512 lane kernel grid_eval16
+_LOCAL_SIZE_LANES = 4
 
 
 @dataclass(frozen=True)
@@ -124,6 +126,12 @@ def _prepare(
     )
 
 
+def _kernel_names(prog: Any) -> set[str]:
+    import pyopencl as cl
+
+    return set(prog.get_info(cl.program_info.KERNEL_NAMES).split(";"))
+
+
 def _run(
     prep: _PreparedGrid,
     xf: np.ndarray,
@@ -132,13 +140,27 @@ def _run(
     device: Any = None,
     chunk: int | None = None,
     stats: dict | None = None,
+    lanes: bool = True,
 ) -> np.ndarray:
-    """Evaluate validated flat points ``xf`` (m, N) on the device; returns (m, V)."""
+    """Evaluate validated flat points ``xf`` (m, N) on the device; returns (m, V).
+
+    float32 on a CPU device uses ``grid_eval16`` (16 points per work-item, AVX-512 gathers) when
+    the device compiles it (PoCL defines ``__AVX512F__`` there), else ``grid_eval``;
+    ``lanes=False`` forces ``grid_eval``. Both give bitwise identical results.
+    """
     rt = engine.get_runtime(device)
     code = engine.OUTSIDE_CODES["extrapolate" if outside == "raise" else outside]
     defines = {"N": prep.ndim, "V": prep.vsize, "UNI": prep.uni_mask, "OUTSIDE": code,
                "BSTEPS": prep.bsteps}
-    prog = rt.program("grid", prep.dtype, defines)
+    kernel, ppi, local = "grid_eval", 1, _LOCAL_SIZE
+    if lanes and rt.is_cpu and prep.dtype == np.float32:
+        prog = rt.program("grid", prep.dtype, {**defines, "LANES16": 1})
+        if "grid_eval16" in _kernel_names(prog):
+            kernel, ppi, local = "grid_eval16", 16, _LOCAL_SIZE_LANES
+        else:
+            prog = rt.program("grid", prep.dtype, defines)
+    else:
+        prog = rt.program("grid", prep.dtype, defines)
     # keep the kernel's int indices (gid * V, gid * N) in range
     cap = _INT_MAX // max(prep.ndim, prep.vsize, 1)
     if chunk is None:
@@ -148,15 +170,18 @@ def _run(
     (out,) = engine.launch(
         rt,
         prog,
-        "grid_eval",
+        kernel,
         n=xf.shape[0],
         inputs=[xf],
         outputs=[((prep.vsize,), prep.dtype)],
         consts=[prep.nodes, prep.rh, prep.values, prep.meta, prep.unif],
         chunk=chunk,
-        local_size=_LOCAL_SIZE,
+        points_per_item=ppi,
+        local_size=local,
         stats=stats,
     )
+    if stats is not None:
+        stats["kernel"] = kernel
     return out
 
 

@@ -126,3 +126,112 @@ kernel void grid_eval(const int n,
         out[gid * V + v] = nan_out ? REAL_NAN : c[0];
     }
 }
+
+#if defined(__AVX512F__) && !REAL_IS_DOUBLE && defined(LANES16)
+/* PoCL on an AVX-512 CPU, float32: 16 points per work-item in the lanes of float16/int16, every
+ * table read one hardware gather with 32-bit indices (the auto-vectorised kernel above gathers
+ * with 64-bit addresses, 8 lanes per instruction). Same cell search, lambda and reduction as
+ * grid_eval, lane by lane (bitwise identical results). The tail of the last item is masked for
+ * the point loads and stores; the table gathers need no mask because every cell index is clamped
+ * into its axis for every lane (masked lanes see x = 0). Oclgrind has no AVX-512, so it checks
+ * grid_eval only. */
+#define G16(p, iv, m) __builtin_ia32_gathersiv16sf((float16)(0.0f), (p), (iv), (m), 4)
+kernel void grid_eval16(const int n,
+                        global const float *restrict x,
+                        global float *restrict out,
+                        global const float *restrict axes,
+                        global const float *restrict rh,
+                        global const float *restrict values,
+                        global const int *restrict meta,
+                        global const float *restrict unif)
+{
+    const int p0 = (int)get_global_id(0) * 16;
+    if (p0 >= n)
+        return;
+    const int cnt = min(16, n - p0);
+    const ushort m = (ushort)((1u << cnt) - 1u);
+    const ushort all = (ushort)0xffff;
+    const int16 lane = (int16)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+    float16 t[N];
+    int stride[N];
+    int16 base = (int16)(0);
+    int16 outflag = (int16)(0);
+#pragma unroll
+    for (int k = 0; k < N; ++k) {
+        const int noff = meta[META * k];
+        const int coff = meta[META * k + 1];
+        const int len = meta[META * k + 2];
+        stride[k] = meta[META * k + 3];
+        global const float *a = axes + noff;
+        float16 xk = G16(x + p0 * N + k, lane * N, m);
+        const float lo = a[0];
+        const float hi = a[len - 1];
+        if (OUTSIDE == OUTSIDE_CLAMP) {
+            xk = select(xk, (float16)(lo), xk < lo);
+            xk = select(xk, (float16)(hi), xk > hi);
+        }
+        outflag |= (xk < lo) | (xk > hi);
+        int16 i;
+        if ((UNI >> k) & 1) {
+            float16 s = (xk - unif[2 * k]) * unif[2 * k + 1];
+            s = select(s, (float16)(0.0f), s < 0.0f);
+            s = select(s, (float16)((float)(len - 2)), s > (float)(len - 2));
+            i = convert_int16(s);
+            const float16 ai0 = G16(a, i, all);
+            const float16 ai1 = G16(a, i + 1, all);
+            i += (i > 0) & (xk < ai0);          /* -1 where the estimate is one too high */
+            i -= (i < len - 2) & (xk >= ai1);   /* +1 where it is one too low */
+        } else {
+            int16 b = (int16)(0);
+            int mm = len - 1;
+#pragma unroll
+            for (int step = 0; step < BSTEPS; ++step) {
+                const int h = mm >> 1;
+                if (h > 0) {
+                    const float16 ab = G16(a, b + h, all);
+                    b = select(b, b + h, ab <= xk);
+                }
+                mm -= h;
+            }
+            i = b;
+        }
+        const float16 ai = G16(a, i, all);
+        t[k] = (xk - ai) * G16(rh + coff, i, all);
+        t[k] = select(t[k], (float16)(1.0f), xk == hi);
+        base += i * stride[k];
+    }
+    int16 off[NC];
+#pragma unroll
+    for (int c = 0; c < NC; ++c) {
+        int o = 0;
+#pragma unroll
+        for (int k = 0; k < N; ++k)
+            o += ((c >> k) & 1) * stride[k];
+        off[c] = base + o;
+    }
+    float16 w0[N];
+#pragma unroll
+    for (int k = 0; k < N; ++k)
+        w0[k] = 1.0f - t[k];
+#if V <= 16
+#pragma unroll
+#endif
+    for (int v = 0; v < V; ++v) {
+        float16 c[NC];
+#pragma unroll
+        for (int j = 0; j < NC; ++j)
+            c[j] = G16(values + v, off[j], all);
+#pragma unroll
+        for (int k = 0; k < N; ++k) {
+            const int nh = NC >> (k + 1);
+#pragma unroll
+            for (int j = 0; j < nh; ++j)
+                c[j] = w0[k] * c[2 * j] + t[k] * c[2 * j + 1];
+        }
+        float16 res = c[0];
+        if (OUTSIDE == OUTSIDE_NAN)
+            res = select(res, (float16)(NAN), outflag);
+        __builtin_ia32_scattersiv16sf(out + p0 * V + v, m, lane * V, res, 4);
+    }
+}
+#endif

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import itertools
 from fractions import Fraction
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,7 +19,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.interpolate import RegularGridInterpolator
 
-from clinterp import GridInterpolator, OutsideDomainError
+from clinterp import GridInterpolator, OutsideDomainError, engine
 from clinterp.grid import _column_range, _prepare, _run, grid_interpolate_cl
 from clinterp.reference.linear import check_grid, grid_interpolate
 
@@ -253,6 +254,32 @@ def test_binary_search_path_equals_uniform_path(dtype: type) -> None:
         a = _run(fast, x.reshape(-1, 3), rule)
         b = _run(slow, x.reshape(-1, 3), rule)
         assert np.array_equal(a, b, equal_nan=True)
+
+
+LANE_CASES = [(1, (), "extrapolate"), (2, (3,), "nan"), (3, (3,), "extrapolate"),
+              (3, (2, 2), "clamp"), (4, (), "nan"), (2, (), "clamp")]
+
+
+@pytest.mark.parametrize(("ndim", "vshape", "outside"), LANE_CASES)
+def test_lane_kernel_equals_scalar_kernel(ndim: int, vshape: tuple, outside: str) -> None:
+    # float32 on a CPU: grid_eval16 (16 points per item, AVX-512 gathers) where PoCL compiles it;
+    # it must give exactly grid_eval's results (tails of partial items included)
+    rng = np.random.default_rng(ndim + 7 * len(vshape))
+    axes = make_axes(ndim, rng)
+    values = rng.normal(size=(*[a.size for a in axes], *vshape)).astype(np.float32)
+    ax, v = check_grid(axes, values, np.dtype(np.float32))
+    prep = _prepare(ax, v)
+    for m in (1, 15, 16, 17, size(1003)):
+        x = points_for(axes, m, rng, pad=0.3).astype(np.float32)
+        st_: dict = {}
+        a = _run(prep, x, outside, stats=st_)
+        b = _run(prep, x, outside, lanes=False)
+        assert np.array_equal(a, b, equal_nan=True), (m, st_["kernel"])
+    info = Path("/proc/cpuinfo")
+    avx512 = info.exists() and "avx512f" in info.read_text()
+    rt = engine.get_runtime()
+    if rt.is_cpu and avx512 and "portable computing language" in rt.name.lower():
+        assert st_["kernel"] == "grid_eval16"  # PoCL on this CPU takes the lane kernel
 
 
 def test_nearly_uniform_axis_finds_exact_cells(dtype: type) -> None:
