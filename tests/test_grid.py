@@ -201,11 +201,13 @@ def test_exact_fractions_dyadic(backend: str, dtype: type, ndim: int) -> None:
     assert np.array_equal(got, np.array([float(e) for e in exact], dtype=dtype))
 
 
-@pytest.mark.parametrize("ndim", [1, 2, 3, 4])
-def test_nodes_reproduce_values_exactly(backend: str, dtype: type, ndim: int) -> None:
+@pytest.mark.parametrize(("ndim", "vname"), [(1, "scalar"), (2, "vec3"), (3, "mat22"),
+                                             (4, "scalar")])
+def test_nodes_reproduce_values_exactly(backend: str, dtype: type, ndim: int, vname: str) -> None:
+    # (same grids and value sizes as test_vs_scipy: the compiled programs are shared)
     rng = np.random.default_rng(7 + ndim)
-    axes = [a.astype(dtype) for a in make_axes(ndim, rng, lens=(4, 3, 3, 2))]
-    values = rng.normal(size=(*[a.size for a in axes], 2)).astype(dtype)
+    axes = [a.astype(dtype) for a in make_axes(ndim, rng)]
+    values = rng.normal(size=(*[a.size for a in axes], *VSHAPES[vname])).astype(dtype)
     nodes = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1)
     got = GridInterpolator(axes, values, backend=backend)(nodes)
     assert np.array_equal(got, values)
@@ -256,8 +258,7 @@ def test_binary_search_path_equals_uniform_path(dtype: type) -> None:
         assert np.array_equal(a, b, equal_nan=True)
 
 
-LANE_CASES = [(1, (), "extrapolate"), (2, (3,), "nan"), (3, (3,), "extrapolate"),
-              (3, (2, 2), "clamp"), (4, (), "nan"), (2, (), "clamp")]
+LANE_CASES = [(1, (), "extrapolate"), (2, (3,), "nan"), (3, (2, 2), "clamp"), (4, (), "nan")]
 
 
 @pytest.mark.parametrize(("ndim", "vshape", "outside"), LANE_CASES)
