@@ -78,8 +78,9 @@ typedef CAT(int, LANES) mask_t;
 /* acc = a*b for the first term (i == 0, a constant after unrolling), else acc + a*b (FMA) */
 #define ACC(acc, i, a, b) acc = (i) == 0 ? (a) * (b) : (acc) + (a) * (b)
 
-/* De-interleave three consecutive vectors r0|r1|r2 of (x, y, z) rows into x, y, z lanes with
- * compile-time swizzles (the shuffle()/shuffle2() builtins are out-of-line calls on PoCL). */
+/* De-interleave NDIM consecutive vectors r0..r3 of LANES rows (x_0..x_{NDIM-1}) into one vector
+ * per coordinate, with compile-time swizzles (standard OpenCL C; the shuffle()/shuffle2()
+ * builtins are out-of-line calls on PoCL). */
 #if LANES == 16
 #define P0(r) r.s0369, r.scf
 #define P1(r) r.s147, r.sad
@@ -88,11 +89,36 @@ typedef CAT(int, LANES) mask_t;
     X = (vec_t)(P0(r0), P2(r1), P1(r2));     \
     Y = (vec_t)(P1(r0), P0(r1), P2(r2));     \
     Z = (vec_t)(P2(r0), P1(r1), P0(r2))
+#define DEINTERLEAVE4(r0, r1, r2, r3, X, Y, Z, W)              \
+    X = (vec_t)(r0.s048c, r1.s048c, r2.s048c, r3.s048c);       \
+    Y = (vec_t)(r0.s159d, r1.s159d, r2.s159d, r3.s159d);       \
+    Z = (vec_t)(r0.s26ae, r1.s26ae, r2.s26ae, r3.s26ae);       \
+    W = (vec_t)(r0.s37bf, r1.s37bf, r2.s37bf, r3.s37bf)
+/* lane l of v for a compile-time l (folds to one extract after unrolling) */
+#define LANE(v, l)                                                                          \
+    ((l) < 8 ? ((l) < 4 ? ((l) < 2 ? ((l) == 0 ? (v).s0 : (v).s1)                            \
+                                   : ((l) == 2 ? (v).s2 : (v).s3))                           \
+                        : ((l) < 6 ? ((l) == 4 ? (v).s4 : (v).s5)                            \
+                                   : ((l) == 6 ? (v).s6 : (v).s7)))                          \
+             : ((l) < 12 ? ((l) < 10 ? ((l) == 8 ? (v).s8 : (v).s9)                          \
+                                     : ((l) == 10 ? (v).sa : (v).sb))                        \
+                         : ((l) < 14 ? ((l) == 12 ? (v).sc : (v).sd)                         \
+                                     : ((l) == 14 ? (v).se : (v).sf))))
 #elif LANES == 8
 #define DEINTERLEAVE3(r0, r1, r2, X, Y, Z)   \
     X = (vec_t)(r0.s036, r1.s147, r2.s25);   \
     Y = (vec_t)(r0.s147, r1.s25, r2.s036);   \
     Z = (vec_t)(r0.s25, r1.s036, r2.s147)
+#define DEINTERLEAVE4(r0, r1, r2, r3, X, Y, Z, W)      \
+    X = (vec_t)(r0.s04, r1.s04, r2.s04, r3.s04);       \
+    Y = (vec_t)(r0.s15, r1.s15, r2.s15, r3.s15);       \
+    Z = (vec_t)(r0.s26, r1.s26, r2.s26, r3.s26);       \
+    W = (vec_t)(r0.s37, r1.s37, r2.s37, r3.s37)
+#define LANE(v, l)                                                                          \
+    ((l) < 4 ? ((l) < 2 ? ((l) == 0 ? (v).s0 : (v).s1) : ((l) == 2 ? (v).s2 : (v).s3))      \
+             : ((l) < 6 ? ((l) == 4 ? (v).s4 : (v).s5) : ((l) == 6 ? (v).s6 : (v).s7)))
+#else
+#error "LANES must be 8 or 16"
 #endif
 
 /* b[0..D] = Bernstein basis of degree D at u (vector lanes), triangular recurrence
@@ -121,7 +147,8 @@ typedef CAT(int, LANES) mask_t;
         out_m = out_m | (xa_ < (vec_t)lo_) | (xa_ > (vec_t)hi_);                    \
         u[a] = (xa_ - (vec_t)lo_) / (vec_t)(hi_ - lo_);                             \
         if (outside == OUTSIDE_CLAMP)                                               \
-            u[a] = fmin(fmax(u[a], (vec_t)(REAL(0))), (vec_t)(REAL(1)));            \
+            u[a] = u[a] < (vec_t)(REAL(0)) ? (vec_t)(REAL(0))                       \
+                 : (u[a] > (vec_t)(REAL(1)) ? (vec_t)(REAL(1)) : u[a]);            \
     }
 
 #if KIND == 0
@@ -141,12 +168,16 @@ kernel void tensor_bernstein(const int n, X_ARGS, global real_t *restrict out,
         global const real_t *xb = x + base * NDIM;
 #if NDIM == 1
         xs[0] = VLOAD(0, xb);
-#elif NDIM == 3 && defined(DEINTERLEAVE3)
+#elif NDIM == 2
+        const vec_t r0 = VLOAD(0, xb), r1 = VLOAD(1, xb);
+        xs[0] = (vec_t)(r0.even, r1.even);
+        xs[1] = (vec_t)(r0.odd, r1.odd);
+#elif NDIM == 3
         const vec_t r0 = VLOAD(0, xb), r1 = VLOAD(1, xb), r2 = VLOAD(2, xb);
         DEINTERLEAVE3(r0, r1, r2, xs[0], xs[1], xs[2]);
 #else
-        UNROLL for (int l = 0; l < LANES; ++l)
-            UNROLL for (int a = 0; a < NDIM; ++a) xs[a][l] = xb[l * NDIM + a];
+        const vec_t r0 = VLOAD(0, xb), r1 = VLOAD(1, xb), r2 = VLOAD(2, xb), r3 = VLOAD(3, xb);
+        DEINTERLEAVE4(r0, r1, r2, r3, xs[0], xs[1], xs[2], xs[3]);
 #endif
     } else {
         real_t t_[NDIM][LANES];
@@ -219,23 +250,24 @@ kernel void tensor_bernstein(const int n, X_ARGS, global real_t *restrict out,
     }
 
     if (outside == OUTSIDE_NAN)
-        UNROLL for (int v = 0; v < NV; ++v) acc0[v] = select(acc0[v], (vec_t)(REAL_NAN), out_m);
+        UNROLL for (int v = 0; v < NV; ++v) acc0[v] = out_m ? (vec_t)(REAL_NAN) : acc0[v];
 
     /* ---- store: the LANES*NV values of the item are contiguous in out ---- */
     global real_t *ob = out + base * NV;
     if (full) {
         UNROLL for (int l = 0; l < LANES; ++l)
-            UNROLL for (int v = 0; v < NV; ++v) ob[l * NV + v] = acc0[v][l];
+            UNROLL for (int v = 0; v < NV; ++v) ob[l * NV + v] = LANE(acc0[v], l);
+        if (count) VSTORE(CONVERT_FLAG(out_m & (mask_t)(1)), 0, flags + base);
     } else {
         const int m = n - base;
+        real_t c_[NV][LANES];
+        for (int v = 0; v < NV; ++v) VSTORE(acc0[v], 0, c_[v]);
         for (int l = 0; l < m; ++l)
-            for (int v = 0; v < NV; ++v) ob[l * NV + v] = acc0[v][l];
-    }
-    if (count) {
-        if (full) {
-            VSTORE(CONVERT_FLAG(out_m & (mask_t)(1)), 0, flags + base);
-        } else {
-            for (int l = 0; l < n - base; ++l) flags[base + l] = (uchar)(out_m[l] & 1);
+            for (int v = 0; v < NV; ++v) ob[l * NV + v] = c_[v][l];
+        if (count) {
+            uchar f_[LANES];
+            VSTORE(CONVERT_FLAG(out_m & (mask_t)(1)), 0, f_);
+            for (int l = 0; l < m; ++l) flags[base + l] = f_[l];
         }
     }
 }
