@@ -45,8 +45,8 @@ from __future__ import annotations
 import copy
 import math
 import os
+import secrets
 import sys
-import tempfile
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -912,17 +912,25 @@ def _new_writer(fmt: str, path: Path, n: int, dtype: np.dtype, target: Path) -> 
 
 
 class _AtomicOutput:
-    """A temporary file next to ``target``, renamed over it by :meth:`commit`."""
+    """A temporary file next to ``target``, renamed over it by :meth:`commit`.
+
+    The constructor only chooses the name; :meth:`create` makes the file. Call :meth:`create`
+    inside the ``try`` whose handler calls :meth:`discard`, so that an interrupt arriving at any
+    point (even right after the file appears) leaves nothing behind.
+    """
 
     def __init__(self, target: Path, like: Path | None = None) -> None:
         self.target = target
-        fd, tmp = tempfile.mkstemp(
-            dir=target.parent, prefix=f".{target.name}.", suffix=".part" + target.suffix
-        )
-        os.close(fd)
-        self.tmp = Path(tmp)
+        self.like = like
+        self.tmp = self._name()
+
+    def _name(self) -> Path:
+        t = self.target
+        return t.parent / f".{t.name}.{secrets.token_hex(6)}.part{t.suffix}"
+
+    def create(self) -> None:
         try:
-            mode = like.stat().st_mode & 0o777 if like is not None else None
+            mode = self.like.stat().st_mode & 0o777 if self.like is not None else None
         except OSError:
             mode = None
         if mode is None:
@@ -930,6 +938,14 @@ class _AtomicOutput:
             os.umask(umask)
             mode = 0o666 & ~umask
         self.mode = mode
+        while True:
+            try:
+                fd = os.open(self.tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+            except FileExistsError:
+                self.tmp = self._name()
+                continue
+            os.close(fd)
+            return
 
     def commit(self) -> None:
         os.chmod(self.tmp, self.mode)
@@ -996,6 +1012,7 @@ def write_points(path: str | os.PathLike, xyz: Any) -> None:
     a = a.astype(dt, copy=False)
     atom = _AtomicOutput(out)
     try:
+        atom.create()
         w = _new_writer(fmt, atom.tmp, len(a), dt, out)
         try:
             for start in range(0, len(a), DEFAULT_FILE_CHUNK):
@@ -1110,13 +1127,13 @@ def correct_file(
     if src_fmt != "text" and reader.n == 0:  # text files with no points fail when opened
         reader.close()
         raise ValueError(f"input {str(src)!r} holds no points")
-    atom: _AtomicOutput | None = None
+    atom = _AtomicOutput(out, like=src if _same_file(src, out) else None)
     writer: _Writer | None = None
     bar = None
     n_done = n_out = n_chunks = 0
     t_corr = 0.0
     try:
-        atom = _AtomicOutput(out, like=src if _same_file(src, out) else None)
+        atom.create()
         same = src_fmt == out_fmt
         if same:
             writer = reader.passthrough_writer(atom.tmp)
@@ -1159,8 +1176,7 @@ def correct_file(
         if writer is not None:
             writer.abort()
         reader.close()
-        if atom is not None:
-            atom.discard()
+        atom.discard()
         raise
     finally:
         if bar is not None:

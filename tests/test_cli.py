@@ -314,10 +314,11 @@ def test_interrupted_correct_leaves_nothing(model_file: Path, tmp_path: Path) ->
         assert time.monotonic() < deadline, "the temporary output never appeared"
         time.sleep(0.005)
     proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130, err
+    outs, err = proc.communicate(timeout=60)
+    left = sorted(p.name for p in tmp_path.iterdir())
+    assert proc.returncode == 130, (proc.returncode, outs, err, left)
     assert err.strip() == "clinterp correct: interrupted"
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["big.npy"]
+    assert left == ["big.npy"]
 
 
 def test_correct_bad_input(model_file: Path, tmp_path: Path) -> None:
