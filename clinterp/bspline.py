@@ -67,6 +67,41 @@ def _nonempty_range(t: np.ndarray, k: int) -> tuple[int, int] | None:
     return k + int(ne[0]), k + int(ne[-1])
 
 
+def _search_table(
+    t: np.ndarray, k: int, first: int, last: int, dt: np.dtype
+) -> tuple[np.ndarray, int, Any]:
+    """Interval search table of the kernel (see the contract in kernels/bspline.cl).
+
+    The base interval ``[lo, hi]`` is cut into ``nc`` uniform cells; cell ``q`` stores the first
+    interval ``s`` that a point of cells ``q-1 .. q+1`` can fall in, and ``win`` is the widest
+    such range over all cells, so the kernel finds the interval of any ``x`` whose (rounded)
+    cell is ``q`` by bisecting ``t[s+1 .. s+win]``. Rounding of ``(x - lo) * inv`` in the kernel
+    is far below one cell (``nc <= 2**16``), hence the one-cell margin.
+    """
+    lo, hi = float(t[k]), float(t[t.size - k - 1])
+    m = last - first  # number of interval boundaries to search
+    nc = int(min(max(4 * m, 1), 1 << 16))
+    with np.errstate(over="ignore"):
+        inv = dt.type(nc / (hi - lo))
+    if not (np.isfinite(inv) and inv > 0) or nc == 1:
+        # a base interval too short for the cells in dt: one cell, bisect everything
+        return np.array([first], dtype=np.int32), m, dt.type(0)
+    inv64 = float(inv)
+    # cell q covers u in [q, q+1) with u = (x - lo) * inv; its neighbours widen it to [q-1, q+2)
+    q = np.arange(nc, dtype=np.float64)
+    ts = t[first + 1 : last + 1].astype(np.float64)  # the boundaries searched
+    # interval of a point y: first + #{boundaries <= y}
+    left = lo + (q - 1) / inv64
+    right = lo + (q + 2) / inv64
+    s = first + np.searchsorted(ts, left, side="right")
+    e = first + np.searchsorted(ts, right, side="right")
+    s[0] = first
+    e[-1] = last
+    win = int((e - s).max())
+    s = np.minimum(s, last - win)
+    return np.ascontiguousarray(s, dtype=np.int32), win, inv
+
+
 def bspline_evaluate_cl(
     t: ArrayLike,
     c: ArrayLike,
@@ -141,6 +176,7 @@ def bspline_evaluate_cl(
             "use float64 data"
         )
     first, last = rng
+    tab, win, inv = _search_table(tr, kd, first, last, dt)
     cr = np.ascontiguousarray(cd.reshape(cd.shape[0], dim), dtype=dt)
     ppi = _PPI[dt.itemsize] if rt.is_cpu else 1
     defines = {"K": kd, "DIM": dim, "PPI": ppi}
@@ -154,13 +190,14 @@ def bspline_evaluate_cl(
         n=flat.size,
         inputs=[flat],
         outputs=[((dim,), dt)],
-        consts=[tr, cr],
+        consts=[tr, cr, tab],
         scalars=[
-            np.int32(first),
-            np.int32(last - first),
+            np.int32(tab.size),
+            np.int32(win),
             np.int32(extrapolate),
-            dt.type(lo),
-            dt.type(hi),
+            dt.type(tr[kd]),
+            dt.type(tr[tr.size - kd - 1]),
+            inv,
         ],
         chunk=chunk,
         points_per_item=ppi,

@@ -6,10 +6,14 @@
  * Host contract (clinterp/bspline.py):
  *   t      knots, len(t) = n + K + 1, in real_t (rounded to the computation dtype);
  *   c      coefficients (n, DIM), row-major;
- *   first  first non-empty interval >= K, last = first + m the last non-empty one <= n-1;
- *   the interval of x is i = first + #{ j in first+1 .. first+m : t[j] <= x }, found by a
- *   branchless bisection whose trip count depends on m only (uniform across work-items), so
- *   every point gets t[i] < t[i+1] and de Boor never divides by zero;
+ *   tab    search table over nc uniform cells of the base interval [lo, hi]: the cell of x is
+ *          q = clamp(floor((x - lo) * inv), 0, nc-1) and its interval lies in
+ *          s .. s + win with s = tab[q] (the host widens every cell by its neighbours, so the
+ *          rounding of q cannot miss it, and keeps s >= first, s + win <= last, the first and
+ *          last non-empty intervals);
+ *   the interval of x is i = s + #{ j in s+1 .. s+win : t[j] <= x }, found by a branchless
+ *   bisection whose trip count depends on win only (uniform across work-items), so every point
+ *   gets t[i] < t[i+1] and de Boor never divides by zero;
  *   extrap = 0: points outside [lo, hi] give NaN.
  * With PPI > 1 on an AVX-512 CPU (PoCL defines __AVX512F__) the lanes are loaded with hardware
  * gathers; -DBSP_GENERIC=1 forces the portable lane-by-lane form that other devices use.
@@ -32,20 +36,23 @@
 #endif
 
 /* interval index of xv: see the contract above */
-inline int bsp_interval(global const real_t *t, const int first, const int m, const real_t xv)
+inline int bsp_interval(global const real_t *t, global const int *tab, const int nc,
+                        const int win, const real_t lo, const real_t inv, const real_t xv)
 {
-    int base = first + 1;
-    int len = m;
+    const real_t u = clamp((xv - lo) * inv, REAL(0), (real_t)(nc - 1));
+    const int s = tab[(int)u];
+    int base = s + 1;
+    int len = win;
     while (len > 1) {
         const int h = len >> 1;
         base = (t[base + h] <= xv) ? base + h : base;
         len -= h;
     }
-    int cnt = base - (first + 1);
-    if (m > 0) {
+    int cnt = base - (s + 1);
+    if (win > 0) {
         cnt += (t[base] <= xv) ? 1 : 0;
     }
-    return first + cnt;
+    return s + cnt;
 }
 
 /* one point, scalar: the reference path of the kernel (also the tail of a vector item) */
@@ -54,14 +61,16 @@ inline void bsp_point(const int gid,
                       global real_t *out,
                       global const real_t *t,
                       global const real_t *c,
-                      const int first,
-                      const int m,
+                      global const int *tab,
+                      const int nc,
+                      const int win,
                       const int extrap,
                       const real_t lo,
-                      const real_t hi)
+                      const real_t hi,
+                      const real_t inv)
 {
     const real_t xv = x[gid];
-    const int i = bsp_interval(t, first, m, xv);
+    const int i = bsp_interval(t, tab, nc, win, lo, inv, xv);
     global real_t *o = out + (size_t)gid * DIM;
     if (!extrap && (xv < lo || xv > hi)) {
         for (int dd = 0; dd < DIM; ++dd) {
@@ -117,17 +126,19 @@ kernel void bspline_eval(const int n,
                          global real_t *out,
                          global const real_t *t,
                          global const real_t *c,
-                         const int first,
-                         const int m,
+                         global const int *tab,
+                         const int nc,
+                         const int win,
                          const int extrap,
                          const real_t lo,
-                         const real_t hi)
+                         const real_t hi,
+                         const real_t inv)
 {
     const int gid = get_global_id(0);
     if (gid >= n) {
         return;
     }
-    bsp_point(gid, x, out, t, c, first, m, extrap, lo, hi);
+    bsp_point(gid, x, out, t, c, tab, nc, win, extrap, lo, hi, inv);
 }
 #else
 /* PPI points per work-item in the lanes of explicit vectors (PoCL does not vectorise the
@@ -137,9 +148,11 @@ kernel void bspline_eval(const int n,
 #if REAL_IS_DOUBLE
 #define RV CAT(double, PPI)
 #define MASKI(v) CAT(convert_int, PPI)(v)
+#define CONVI(v) CAT(convert_int, PPI)(v)
 #else
 #define RV CAT(float, PPI)
 #define MASKI(v) (v)
+#define CONVI(v) CAT(convert_int, PPI)(v)
 #endif
 #define IV CAT(int, PPI)
 #define VLOADR CAT(vload, PPI)
@@ -148,15 +161,20 @@ kernel void bspline_eval(const int n,
    compiles to scalar loads and inserts). Other devices, and Oclgrind, take the generic path. */
 #define GATHER(p, iv) __builtin_ia32_gathersiv16sf((float16)(0.0f), (p), (iv), (ushort)0xffff, 4)
 #define SCATTER_AVX(p, iv, v) __builtin_ia32_scattersiv16sf((p), (ushort)0xffff, (iv), (v), 4)
+#define GATHERI(p, iv) __builtin_ia32_gathersiv16si((int16)(0), (p), (iv), (ushort)0xffff, 4)
 #elif defined(__AVX512F__) && REAL_IS_DOUBLE && PPI == 8 && !defined(BSP_GENERIC)
 #define GATHER(p, iv) __builtin_ia32_gathersiv8df((double8)(0.0), (p), (iv), (uchar)0xff, 8)
 #define SCATTER_AVX(p, iv, v) __builtin_ia32_scattersiv8df((p), (uchar)0xff, (iv), (v), 8)
+#define GATHERI(p, iv) ((int8)(GATHER8_(p, iv)))
 #elif PPI == 4
 #define GATHER(p, iv) ((RV)(GATHER4_(p, iv)))
+#define GATHERI(p, iv) ((IV)(GATHER4_(p, iv)))
 #elif PPI == 8
 #define GATHER(p, iv) ((RV)(GATHER8_(p, iv)))
+#define GATHERI(p, iv) ((IV)(GATHER8_(p, iv)))
 #elif PPI == 16
 #define GATHER(p, iv) ((RV)(GATHER16_(p, iv)))
+#define GATHERI(p, iv) ((IV)(GATHER16_(p, iv)))
 #else
 #error "PPI must be 1, 4, 8 or 16"
 #endif
@@ -177,11 +195,13 @@ kernel void bspline_eval(const int n,
                          global real_t *out,
                          global const real_t *t,
                          global const real_t *c,
-                         const int first,
-                         const int m,
+                         global const int *tab,
+                         const int nc,
+                         const int win,
                          const int extrap,
                          const real_t lo,
-                         const real_t hi)
+                         const real_t hi,
+                         const real_t inv)
 {
     const int p0 = get_global_id(0) * PPI;
     if (p0 >= n) {
@@ -189,14 +209,17 @@ kernel void bspline_eval(const int n,
     }
     if (p0 + PPI > n) { /* partial last item: scalar */
         for (int p = p0; p < n; ++p) {
-            bsp_point(p, x, out, t, c, first, m, extrap, lo, hi);
+            bsp_point(p, x, out, t, c, tab, nc, win, extrap, lo, hi, inv);
         }
         return;
     }
     const RV xv = VLOADR(0, x + p0);
-    /* branchless bisection, uniform trip count */
-    IV base = (IV)(first + 1);
-    int len = m;
+    /* table cell, then a branchless bisection with a uniform trip count */
+    const RV u = clamp((xv - lo) * inv, (RV)(REAL(0)), (RV)((real_t)(nc - 1)));
+    const IV q = CONVI(u);
+    const IV s = GATHERI(tab, q);
+    IV base = s + 1;
+    int len = win;
     while (len > 1) {
         const int h = len >> 1;
         const IV cand = base + h;
@@ -204,12 +227,12 @@ kernel void bspline_eval(const int n,
         base = select(base, cand, MASKI(tv <= xv));
         len -= h;
     }
-    IV cnt = base - (first + 1);
-    if (m > 0) {
+    IV cnt = base - (s + 1);
+    if (win > 0) {
         const RV tv = GATHER(t, base);
         cnt = select(cnt, cnt + 1, MASKI(tv <= xv)); /* (no arithmetic on masks: Oclgrind) */
     }
-    const IV i = (IV)first + cnt;
+    const IV i = s + cnt;
     const IV ci = (i - K) * DIM;
     RV res[DIM];
 #if K > 0

@@ -348,6 +348,38 @@ def test_sizes_and_chunks(dtype, m):
     assert s(np.zeros((2, 0), dtype=dtype)).shape == (2, 0, 3)
 
 
+@pytest.mark.parametrize(
+    "layout", ["clustered", "offset", "one-interval", "tiny-domain", "many-repeats"]
+)
+def test_interval_search_hard_knots(dtype, layout):
+    # knot layouts that stress the kernel's search table: a wide window, cells narrower than
+    # float32 resolution, a single interval, repeated knots at every position
+    rng = np.random.default_rng(13)
+    k = 3
+    if layout == "clustered":
+        inner = np.concatenate([0.5 + np.sort(rng.uniform(0, 1e-4, 200)), [0.1, 0.9]])
+    elif layout == "offset":
+        inner = 1000 + np.sort(rng.uniform(0, 1, 50))
+    elif layout == "one-interval":
+        inner = np.array([])
+    elif layout == "tiny-domain":
+        inner = 1 + np.sort(rng.uniform(0, 1e-3, 10))
+    else:
+        inner = np.repeat(np.sort(rng.uniform(0.1, 0.9, 10)), k)
+    inner = np.sort(inner)
+    lo = 1000.0 if layout == "offset" else (1.0 if layout == "tiny-domain" else 0.0)
+    hi = 1001.0 if layout == "offset" else (1.001 if layout == "tiny-domain" else 1.0)
+    t = _f32_exact(np.concatenate([np.full(k + 1, lo), inner, np.full(k + 1, hi)]))
+    n = t.size - k - 1
+    c = rng.normal(size=(n, 2)).astype(dtype)
+    x = np.concatenate([rng.uniform(lo, hi, size(400)), t[k : n + 1]])
+    x = rng.permutation(_f32_exact(np.concatenate([x, x + 1e-7 * (hi - lo)]).clip(lo, hi)))
+    x = x.astype(dtype)
+    got = BSpline(t, c, k)(x)
+    want = SciBSpline(t, c.astype(np.float64), k)(x.astype(np.float64))
+    check(got, want, dtype, k, np.abs(c).max())
+
+
 @pytest.mark.parametrize("k", [0, 3])
 def test_portable_vector_path(dtype, k, monkeypatch):
     # the lane-by-lane gathers that GPUs and Oclgrind compile, checked here on PoCL too
