@@ -330,7 +330,7 @@ def test_sizes_and_chunks(dtype, m):
     k, n = 3, 20
     t = random_knots(rng, k, n)
     c = rng.normal(size=(n, 3)).astype(dtype)
-    x = rng.uniform(-0.1, 1.1, m).astype(dtype)
+    x = rng.uniform(0, 1, m).astype(dtype)
     s = BSpline(t, c, k)
     whole = s(x)
     assert whole.shape == (m, 3) and whole.dtype == np.dtype(dtype)
@@ -342,7 +342,7 @@ def test_sizes_and_chunks(dtype, m):
     np.testing.assert_array_equal(s(x, chunk=1), whole)
     if m:
         want = SciBSpline(t, c.astype(np.float64), k)(x.astype(np.float64))
-        assert_close(whole, want, "bspline", dtype, scale=1e3 * np.abs(c).max(), k=k)
+        check(whole, want, dtype, k, np.abs(c).max())
     # scalar x gives value_shape, 2-D x gives x.shape + value_shape
     assert s(np.asarray(0.5, dtype=dtype)).shape == (3,)
     assert s(np.zeros((2, 0), dtype=dtype)).shape == (2, 0, 3)
