@@ -592,7 +592,7 @@ def _c3():
         (dict(c=_c3(), lo=[0, 0, 0]), ValueError, r"lo and hi must be given together"),
         (dict(c=_c3(), lo=[0, 0], hi=[1, 1], ndim=3), ValueError,
          r"ndim=3 contradicts the box of 2 dimension"),
-        (dict(c=_c3(), ndim=0), ValueError, r"ndim must be in \[1, None\]|ndim must be in >= 1"),
+        (dict(c=_c3(), ndim=0), ValueError, r"ndim must be in >= 1, got 0"),
         (dict(c=_c3(), ndim=5), ValueError, r"c must have at least N=5 dimensions"),
         (dict(c=np.array(1.0)), ValueError, r"at least 1 dimension"),
         (dict(c=_c3().astype(complex)), TypeError, r"c must hold real numbers, got dtype complex"),
