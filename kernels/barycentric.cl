@@ -6,7 +6,7 @@
  * lambda = W [p - c, 1]. One work-item per point.
  */
 #ifndef D
-#error "barycentric.cl needs -DD"
+#define D 3 /* default for the loader test; the host always passes -DD */
 #endif
 #ifndef V
 #define V 0

@@ -23,6 +23,17 @@
  * DIM and VW known at compile time the loops unroll and the triangle lives in registers.
  */
 
+/* defaults so that the file builds on its own (the loader test); the host always passes all */
+#ifndef N
+#define N 3
+#endif
+#ifndef DIM
+#define DIM 3
+#endif
+#ifndef VW
+#define VW 1
+#endif
+
 #define CAT_(a, b) a##b
 #define CAT(a, b) CAT_(a, b)
 

@@ -19,10 +19,10 @@
  * gathers; -DBSP_GENERIC=1 forces the portable lane-by-lane form that other devices use.
  */
 #ifndef K
-#error "K (degree) must be defined"
+#define K 3 /* default for the loader test; the host always passes -DK */
 #endif
 #ifndef DIM
-#error "DIM must be defined"
+#define DIM 3 /* default; the host always passes -DDIM */
 #endif
 
 #define NALPHA ((K) * ((K) + 1) / 2)

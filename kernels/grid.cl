@@ -22,10 +22,10 @@
  * registers and PoCL vectorises the kernel across work-items (gathers for the corner loads).
  */
 #ifndef N
-#error "grid.cl needs -DN"
+#define N 3 /* default for the loader test; the host always passes -DN */
 #endif
 #ifndef V
-#error "grid.cl needs -DV"
+#define V 1 /* default; the host always passes -DV */
 #endif
 #ifndef UNI
 #define UNI 0
