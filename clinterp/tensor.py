@@ -32,6 +32,7 @@ from .reference.tensor import (
 __all__ = [
     "MAX_KERNEL_DEGREE",
     "MAX_KERNEL_NDIM",
+    "MAX_KERNEL_TERMS",
     "MAX_KERNEL_VALUES",
     "TensorBSpline",
     "TensorBernstein",
@@ -45,6 +46,11 @@ MAX_KERNEL_NDIM = 4
 MAX_KERNEL_DEGREE = 20
 #: value components computed per launch; larger value shapes are split into groups of this size
 MAX_KERNEL_VALUES = 16
+#: largest number of coefficients per component, prod(degree + 1), the kernels accept (their
+#: contraction is unrolled at compile time: 3-D degree 20 is 9261 terms and compiles in seconds)
+MAX_KERNEL_TERMS = 10000
+#: unrolled multiply-adds per program: value groups shrink so that terms * group stays below this
+_UNROLL_BUDGET = 4096
 
 
 #: work-group size of every launch: fixed, so that PoCL compiles one work-group function per
@@ -64,6 +70,13 @@ def _check_kernel_shape(ndim: int, degrees: tuple[int, ...]) -> None:
                 f"the OpenCL kernels support degrees up to {MAX_KERNEL_DEGREE} per axis, got "
                 f"degree {d} on axis {a}; use backend='numpy'"
             )
+    terms = int(np.prod([d + 1 for d in degrees], dtype=np.int64))
+    if terms > MAX_KERNEL_TERMS:
+        raise ValueError(
+            f"the OpenCL kernels support at most {MAX_KERNEL_TERMS} coefficients per value "
+            f"component (prod(degree + 1)), got {terms} for degrees {tuple(degrees)}; "
+            "use backend='numpy'"
+        )
 
 
 def _check_chunk(chunk: Any) -> int | None:
@@ -145,7 +158,7 @@ def _bernstein_cl(
     box = np.concatenate([lo, hi]).astype(dtype)
     cf = c.astype(dtype, copy=False).reshape(-1, nv)
     parts = []
-    for g, (v0, v1) in enumerate(_value_groups(nv)):
+    for g, (v0, v1) in enumerate(_value_groups(nv, cf.shape[0])):
         defines = {"KIND": 0, "NDIM": ndim, "NV": v1 - v0}
         for a, d in enumerate(degrees):
             defines[f"D{a}"] = d
@@ -168,9 +181,11 @@ def _bernstein_cl(
     return out.reshape((*x.shape[:-1], *vshape))
 
 
-def _value_groups(nv: int) -> list[tuple[int, int]]:
-    """Split ``nv`` value components into launches of at most :data:`MAX_KERNEL_VALUES`."""
-    return [(v, min(nv, v + MAX_KERNEL_VALUES)) for v in range(0, nv, MAX_KERNEL_VALUES)]
+def _value_groups(nv: int, terms: int) -> list[tuple[int, int]]:
+    """Split ``nv`` value components into launches of at most :data:`MAX_KERNEL_VALUES`, fewer
+    when the polynomial has many terms (the unrolled kernel stays a few thousand FMAs long)."""
+    g = max(1, min(MAX_KERNEL_VALUES, _UNROLL_BUDGET // max(1, terms)))
+    return [(v, min(nv, v + g)) for v in range(0, nv, g)]
 
 
 def _merge_stats(stats: dict | None, part: dict) -> None:
@@ -242,7 +257,7 @@ def tensor_bspline_evaluate_cl(
     knots = np.concatenate(t).astype(dtype)
     cf = c.astype(dtype, copy=False).reshape(-1, nv)
     parts = []
-    for v0, v1 in _value_groups(nv):
+    for v0, v1 in _value_groups(nv, int(np.prod([k + 1 for k in ks]))):
         part_stats: dict = {}
         prog = rt.program("tensor", dtype, {"KIND": 1, "NDIM": ndim, "NV": v1 - v0, **degrees})
         (part,) = engine.launch(

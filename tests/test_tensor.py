@@ -641,6 +641,9 @@ def test_bernstein_kernel_limits():
     np.testing.assert_allclose(p5(x5, backend="numpy"), 1.0)
     with pytest.raises(ValueError, match=r"degrees up to 20 per axis, got degree 21 on axis 0"):
         TensorBernstein(np.ones((22, 2)))(np.zeros((1, 2)))
+    with pytest.raises(ValueError, match=r"at most 10000 coefficients per value component "
+                       r"\(prod\(degree \+ 1\)\), got 18522 for degrees \(20, 20, 20, 1\)"):
+        TensorBernstein(np.ones((21, 21, 21, 2)))(np.zeros((1, 4)))
     with pytest.raises(ValueError, match=r"x must have shape"):
         tensor_bernstein_evaluate_cl(np.ones((2, 2)), [0, 0], [1, 1], np.zeros((3, 3)))
 
