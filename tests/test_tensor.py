@@ -472,7 +472,11 @@ def test_bspline_matches_scipy_ndbspline(backend, dtype, case, extrapolate):
                  ratio=ratio)
     # the call-time override
     other = spl(x, extrapolate=not extrapolate)
-    assert np.isnan(other).any() == extrapolate or not np.isnan(want).any()
+    want_other = NdBSpline(t, c.astype(np.float64), ks, extrapolate=not extrapolate)(
+        x.astype(np.float64))
+    assert np.isnan(want_other).any() == extrapolate  # some points are outside
+    assert_close(other, want_other, "tensor_bspline", dtype, scale=scale, ndim=len(ks),
+                 ksum=sum(ks), ratio=ratio)
 
 
 def test_bspline_exact_fractions(backend, dtype):
