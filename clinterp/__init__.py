@@ -73,8 +73,9 @@ if TYPE_CHECKING:  # pragma: no cover
         NoOpenCLError,
         OutsideDomainError,
     )
-    from .fitting import fit_polynomial_1d, fit_tensor, fit_tensor_grid
+    from .fitting import PowerPolynomial, fit_polynomial_1d, fit_tensor, fit_tensor_grid
     from .grid import GridInterpolator
+    from .pointcloud import correct_file, open_cloud, read_points, write_points
     from .tensor import TensorBernstein, TensorBSpline
 
 
