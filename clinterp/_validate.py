@@ -114,6 +114,10 @@ def check_finite(arr: np.ndarray, name: str) -> None:
     """Raise :class:`ValueError` if ``arr`` holds NaN or infinities, saying how many and where."""
     if arr.dtype.kind != "f" or arr.size == 0:
         return
+    # fast exact test without a temporary: min and max propagate NaN, so both are finite
+    # exactly when every value is
+    if np.isfinite(arr.min()) and np.isfinite(arr.max()):
+        return
     ok = np.isfinite(arr)
     if not ok.all():
         bad = ~ok
