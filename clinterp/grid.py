@@ -19,6 +19,9 @@ The kernel twin of :func:`clinterp.reference.linear.grid_interpolate` is
 
 from __future__ import annotations
 
+import itertools
+import os
+import threading
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -27,7 +30,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from . import engine
-from ._validate import check_backend, check_int, check_outside
+from ._validate import as_real_array, check_backend, check_finite, check_int, check_outside
 from .reference.linear import (
     _check_points,
     check_grid,
@@ -217,16 +220,46 @@ def grid_interpolate_cl(
         check_int(chunk, "chunk", 1)
     dt = real_dtype(x=x, values=values)
     ax, v = check_grid(axes, values, dt)
-    x = _check_points(x, len(ax), dt)
+    x = _points(x, len(ax), dt)
     prep = _prepare(ax, v)
     return _evaluate(prep, x, outside, device=device, chunk=chunk, stats=stats, count=False)[0]
 
 
-def _column_range(xf: np.ndarray, block: int = 64) -> tuple[np.ndarray, np.ndarray]:
-    """Per-column min and max of ``xf`` (m, N), m > 0.
+#: rows of ``block`` points reduced per step of :func:`_column_range` (about 512 KiB, so the max
+#: pass finds the data the min pass just read in cache)
+_RANGE_STEP_BYTES = 1 << 19
+#: below this many points :func:`_column_range` stays on the calling thread
+_RANGE_THREADED = 1 << 18
+
+#: worker threads of :func:`_column_range`
+_RANGE_WORKERS = max(1, min(4, os.cpu_count() or 1))
+_POOL: Any = None
+_POOL_LOCK = threading.Lock()
+
+
+def _pool() -> Any:
+    """The worker threads of :func:`_column_range` (created on first use; numpy reductions
+    release the GIL, so two threads use both cores the kernel will use next)."""
+    global _POOL
+    with _POOL_LOCK:
+        if _POOL is None:
+            from concurrent.futures import ThreadPoolExecutor
+
+            _POOL = ThreadPoolExecutor(_RANGE_WORKERS, thread_name_prefix="clinterp-range")
+        return _POOL
+
+
+def _column_range(
+    xf: np.ndarray, block: int = 4096, threads: bool | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per-column min and max of ``xf`` (m, N), m > 0, in one sweep of the data.
 
     numpy reduces a C-ordered (m, 3) array along axis 0 slowly (one narrow row at a time);
-    viewing it as (m / block, block * N) makes the reduction vectorise (about 10x faster).
+    viewing it as (m / block, block * N) makes the reduction vectorise. The rows are reduced in
+    steps of about 512 KiB (min, then max while the step is still in cache), split over worker
+    threads when there are many (``threads=None``: from ``_RANGE_THREADED`` points on). NaN
+    propagates into both results and infinities reach them, so ``lo`` and ``hi`` are all finite
+    exactly when every value of ``xf`` is (the finiteness check shares this sweep).
     """
     m, n = xf.shape
     full = m - m % block
@@ -234,12 +267,71 @@ def _column_range(xf: np.ndarray, block: int = 64) -> tuple[np.ndarray, np.ndarr
     hi = np.full(n, -np.inf, dtype=xf.dtype)
     if full:
         a = xf[:full].reshape(-1, block * n)
-        lo = a.min(axis=0).reshape(block, n).min(axis=0)
-        hi = a.max(axis=0).reshape(block, n).max(axis=0)
+        rows = a.shape[0]
+        step = max(1, _RANGE_STEP_BYTES // (block * n * xf.itemsize))
+
+        def sweep(r0: int, r1: int) -> tuple[np.ndarray, np.ndarray]:
+            acc_lo = a[r0:min(r1, r0 + step)].min(axis=0)
+            acc_hi = a[r0:min(r1, r0 + step)].max(axis=0)
+            for s in range(r0 + step, r1, step):
+                part = a[s:min(r1, s + step)]
+                np.minimum(acc_lo, part.min(axis=0), out=acc_lo)
+                np.maximum(acc_hi, part.max(axis=0), out=acc_hi)
+            return acc_lo, acc_hi
+
+        if threads is None:
+            threads = full >= _RANGE_THREADED
+        pool = _pool() if threads else None
+        workers = min(_RANGE_WORKERS, -(-rows // step)) if pool is not None else 1
+        if workers > 1:
+            bounds = np.linspace(0, rows, workers + 1).astype(int)
+            parts = [pool.submit(sweep, int(b0), int(b1))
+                     for b0, b1 in itertools.pairwise(bounds)]
+            res = [p.result() for p in parts]
+        else:
+            res = [sweep(0, rows)]
+        lo = np.minimum.reduce([r[0] for r in res]).reshape(block, n).min(axis=0)
+        hi = np.maximum.reduce([r[1] for r in res]).reshape(block, n).max(axis=0)
     if full < m:
         lo = np.minimum(lo, xf[full:].min(axis=0))
         hi = np.maximum(hi, xf[full:].max(axis=0))
     return lo, hi
+
+
+def _points(x: ArrayLike, ndim: int, dt: np.dtype) -> np.ndarray:
+    """``x`` as a real array of shape (..., ndim) in ``dt``; finiteness is checked later, in the
+    same sweep as the range (:func:`_check_range`)."""
+    xa = as_real_array(x, "x", dtype=dt, min_ndim=1, finite=False)
+    if xa.shape[-1] != ndim:
+        raise ValueError(
+            f"x must have shape (..., {ndim}) for a {ndim}-D grid, got {xa.shape}"
+        )
+    return xa
+
+
+def _check_range(
+    prep: _PreparedGrid, x: np.ndarray, xf: np.ndarray, outside: str, count: bool
+) -> int:
+    """Finiteness of ``x``, ``outside="raise"`` and the outside count, from one sweep.
+
+    Raises ValueError (non-finite points, as :func:`clinterp._validate.check_finite`) or
+    :class:`OutsideDomainError`; returns the number of points outside (-1 when not counted).
+    """
+    if xf.shape[0] == 0:
+        return 0 if (outside == "raise" or count) else -1
+    lo, hi = _column_range(xf)
+    if not (np.isfinite(lo).all() and np.isfinite(hi).all()):
+        check_finite(x, "x")  # raises with the count and the first index
+    if not (outside == "raise" or count):
+        return -1
+    if (lo < prep.nodes[prep.meta[:, 0]]).any() or (
+        hi > prep.nodes[prep.meta[:, 0] + prep.meta[:, 2] - 1]
+    ).any():  # only then build the per-point mask
+        mask = outside_mask(prep.axes, xf)
+        if outside == "raise":
+            raise_outside(mask)
+        return int(np.count_nonzero(mask))
+    return 0
 
 
 def _evaluate(
@@ -252,21 +344,10 @@ def _evaluate(
     stats: dict | None = None,
     count: bool = True,
 ) -> tuple[np.ndarray, int]:
-    """Check (``outside="raise"``), count (``count=True``; else -1) and evaluate on the device."""
+    """Check (finite; ``outside="raise"``), count (``count=True``; else -1) and evaluate."""
     n = prep.ndim
-    xf = x.reshape(-1, n)
-    n_out = -1
-    if outside == "raise" or count:
-        n_out = 0
-        lo, hi = _column_range(xf) if xf.shape[0] else (None, None)
-        if lo is not None and (
-            (lo < prep.nodes[prep.meta[:, 0]]).any()
-            or (hi > prep.nodes[prep.meta[:, 0] + prep.meta[:, 2] - 1]).any()
-        ):  # only then build the per-point mask
-            mask = outside_mask(prep.axes, xf)
-            if outside == "raise":
-                raise_outside(mask)
-            n_out = int(np.count_nonzero(mask))
+    xf = np.ascontiguousarray(x.reshape(-1, n))
+    n_out = _check_range(prep, x, xf, outside, count)
     if prep.vsize == 0:  # empty value shape: nothing to compute (or to launch)
         out = np.empty((xf.shape[0], 0), dtype=prep.dtype)
     else:
@@ -402,13 +483,14 @@ class GridInterpolator:
         if chunk is not None:
             check_int(chunk, "chunk", 1)
         dt = real_dtype(x=x, values=self.values)
-        xa = _check_points(x, self.ndim, dt)
         if be == "numpy":
+            xa = _check_points(x, self.ndim, dt)
             ax, v = check_grid(self._axes64, self.values, dt)
             res = grid_interpolate(ax, v, xa, rule)
             count = (int(np.count_nonzero(outside_mask(ax, xa.reshape(-1, self.ndim))))
                      if return_outside else -1)
         else:
+            xa = _points(x, self.ndim, dt)  # finite: checked with the range, in one sweep
             if not 1 <= self.ndim <= 4:
                 raise ValueError(
                     f"the opencl backend supports grids of 1 to 4 dimensions, got {self.ndim}"

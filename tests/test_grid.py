@@ -323,6 +323,36 @@ def test_column_range(m: int) -> None:
     assert np.array_equal(lo, x.min(axis=0)) and np.array_equal(hi, x.max(axis=0))
 
 
+@pytest.mark.parametrize("threads", [False, True])
+@pytest.mark.parametrize(("m", "block"), [(4095, 4096), (4096, 4096), (3 * 4096 + 5, 4096),
+                                          (300_001, 4096), (1000, 64), (1000, 8)])
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_column_range_blocks_and_threads(m: int, block: int, threads: bool, dtype: type) -> None:
+    x = np.random.default_rng(m).normal(size=(m, 3)).astype(dtype)
+    lo, hi = _column_range(x, block, threads)
+    assert np.array_equal(lo, x.min(axis=0)) and np.array_equal(hi, x.max(axis=0))
+    # the finiteness check shares this sweep: NaN and infinities anywhere reach lo or hi
+    for bad, at in [(np.nan, (m - 1, 0)), (np.inf, (m // 2, 2)), (-np.inf, (0, 1))]:
+        y = x.copy()
+        y[at] = bad
+        lo, hi = _column_range(y, block, threads)
+        assert not (np.isfinite(lo).all() and np.isfinite(hi).all())
+
+
+@pytest.mark.kernel
+def test_nonfinite_points_raise_before_the_kernel() -> None:
+    axes = [np.linspace(0.0, 1.0, 5)] * 3
+    f = GridInterpolator(axes, np.zeros((5, 5, 5, 3), dtype=np.float32), outside="nan")
+    x = np.full((size(300_000, 5000), 3), 0.5, dtype=np.float32)
+    x[-2, 1] = np.nan
+    with pytest.raises(ValueError, match=rf"x must be finite: 1 of {x.size} values .*"
+                                         rf"index \({x.shape[0] - 2}, 1\)"):
+        f(x)
+    x[-2, 1] = -np.inf
+    with pytest.raises(ValueError, match="x must be finite: 1 of"):
+        grid_interpolate_cl(axes, f.values, x, "extrapolate")
+
+
 def test_empty_value_shape(backend: str) -> None:
     f = GridInterpolator([np.arange(3.0)], np.zeros((3, 0)), backend=backend)
     assert f(np.zeros((5, 1))).shape == (5, 0)
