@@ -13,10 +13,16 @@
  *
  * Layout. A work-item owns VW consecutive points, i.e. VW*DIM consecutive output values, which
  * it computes as DIM vectors of VW lanes: lane i of vector k is output slot s = k*VW + i, i.e.
- * component s % DIM of point s / DIM; its parameters are shuffle(x_block, (k*VW + iota) / DIM),
- * one permutation of the block's x. Each lane runs de Casteljau on its own component, so no
+ * component s % DIM of point s / DIM; its parameters are lanes (k*VW + iota) / DIM of the
+ * block's x, one permutation of it. Each lane runs de Casteljau on its own component, so no
  * lane is wasted for any DIM, and the results are written with plain contiguous vector stores
  * (no interleaving of per-component vectors, which was the bottleneck for DIM = 3).
+ *
+ * The permutation is a swizzle with constant indices (XS0..XS3 below) for DIM 1..4 and VW 4, 8,
+ * 16: PoCL 3.0 compiles those to single in-register permutes, whereas shuffle() becomes an
+ * out-of-line call per vector. Measured (degree 5, 3-D, float32, 1e7 points, output array
+ * already faulted in, best of 9, quiet machine): shuffle ~280, swizzle ~570-650 M points/s of
+ * kernel time. Other DIM / VW keep the generic shuffle().
  *
  * Each level of the triangle is  b_j <- u*b_j + v*b_{j+1}  with u = 1 - v, written as a*b + c
  * so that PoCL contracts it to a hardware FMA (the fma() builtin is far slower there). With N,
@@ -67,6 +73,70 @@ typedef uint uidx_t;
 #endif
 #endif
 
+/* Constant-index swizzles: XSk(v) = lanes (k*VW + i) / DIM, i = 0..VW-1, of v (see Layout). */
+#if VW > 1 && DIM == 1
+#define HAVE_SWZ 1
+#define XS0(v) (v)
+#elif VW == 16 && DIM == 2
+#define HAVE_SWZ 1
+#define XS0(v) (v).s0011223344556677
+#define XS1(v) (v).s8899aabbccddeeff
+#elif VW == 16 && DIM == 3
+#define HAVE_SWZ 1
+#define XS0(v) (v).s0001112223334445
+#define XS1(v) (v).s55666777888999aa
+#define XS2(v) (v).sabbbcccdddeeefff
+#elif VW == 16 && DIM == 4
+#define HAVE_SWZ 1
+#define XS0(v) (v).s0000111122223333
+#define XS1(v) (v).s4444555566667777
+#define XS2(v) (v).s88889999aaaabbbb
+#define XS3(v) (v).sccccddddeeeeffff
+#elif VW == 8 && DIM == 2
+#define HAVE_SWZ 1
+#define XS0(v) (v).s00112233
+#define XS1(v) (v).s44556677
+#elif VW == 8 && DIM == 3
+#define HAVE_SWZ 1
+#define XS0(v) (v).s00011122
+#define XS1(v) (v).s23334445
+#define XS2(v) (v).s55666777
+#elif VW == 8 && DIM == 4
+#define HAVE_SWZ 1
+#define XS0(v) (v).s00001111
+#define XS1(v) (v).s22223333
+#define XS2(v) (v).s44445555
+#define XS3(v) (v).s66667777
+#elif VW == 4 && DIM == 2
+#define HAVE_SWZ 1
+#define XS0(v) (v).s0011
+#define XS1(v) (v).s2233
+#elif VW == 4 && DIM == 3
+#define HAVE_SWZ 1
+#define XS0(v) (v).s0001
+#define XS1(v) (v).s1122
+#define XS2(v) (v).s2333
+#elif VW == 4 && DIM == 4
+#define HAVE_SWZ 1
+#define XS0(v) (v).s0000
+#define XS1(v) (v).s1111
+#define XS2(v) (v).s2222
+#define XS3(v) (v).s3333
+#else
+#define HAVE_SWZ 0
+#endif
+#if HAVE_SWZ
+#if DIM == 1
+#define XSEL(v, k) XS0(v)
+#elif DIM == 2
+#define XSEL(v, k) ((k) == 0 ? XS0(v) : XS1(v))
+#elif DIM == 3
+#define XSEL(v, k) ((k) == 0 ? XS0(v) : (k) == 1 ? XS1(v) : XS2(v))
+#else
+#define XSEL(v, k) ((k) == 0 ? XS0(v) : (k) == 1 ? XS1(v) : (k) == 2 ? XS2(v) : XS3(v))
+#endif
+#endif
+
 /* Full unrolling over the value components only while the code stays small. */
 #if DIM <= 8
 #define UNROLL_DIM _Pragma("unroll")
@@ -104,6 +174,8 @@ kernel void bezier_eval(const int n,
     for (int k = 0; k < DIM; ++k) {
 #if VW == 1
         const vec_t v = xv;
+#elif HAVE_SWZ
+        const vec_t v = XSEL(xv, k); /* k is a constant once the loop is unrolled */
 #else
         /* lane i of vector k is component (k*VW + i) % DIM of point (k*VW + i) / DIM */
         const uvec_t sel = ((uidx_t)(k * VW) + IOTA) / (uidx_t)DIM;

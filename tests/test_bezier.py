@@ -386,3 +386,23 @@ def test_kernel_narrow_lanes(vw: int) -> None:
                            outputs=[((3,), np.float64)], consts=[_slot_table(c, vw)],
                            points_per_item=vw, chunk=vw + 1)
     np.testing.assert_allclose(out, _bpoly(c, x), rtol=0, atol=1e-13)
+
+
+@pytest.mark.parametrize("dim", [1, 2, 3, 4, 5])
+@pytest.mark.parametrize(("dt", "vw"), [(np.float32, 16), (np.float64, 8), (np.float64, 4)],
+                         ids=["f32-16", "f64-8", "f64-4"])
+def test_kernel_lane_layouts(dt: type, vw: int, dim: int) -> None:
+    # every value size with a constant-swizzle path in bezier.cl (DIM 1..4 at 4, 8, 16 lanes)
+    # and the generic shuffle path (DIM 5); full blocks and a tail block, against scipy
+    from clinterp import engine
+    from clinterp.bezier import _slot_table
+
+    rng = _rng("layouts", dim, vw)
+    c = rng.standard_normal((6, dim))
+    x = rng.random(3 * vw + vw // 2 + 1)
+    rt = engine.get_runtime()
+    prog = rt.program("bezier", dt, {"N": 5, "DIM": dim, "VW": vw})
+    (out,) = engine.launch(rt, prog, "bezier_eval", n=x.size, inputs=[x.astype(dt)],
+                           outputs=[((dim,), dt)], consts=[_slot_table(c.astype(dt), vw)],
+                           points_per_item=vw)
+    _check(out, _bpoly(c.astype(dt), x.astype(dt)), dt, 5, float(np.abs(c).max()))
