@@ -167,15 +167,15 @@ kernel void grid_eval16(const int n,
         const float lo = a[0];
         const float hi = a[len - 1];
         if (OUTSIDE == OUTSIDE_CLAMP) {
-            xk = select(xk, (float16)(lo), xk < lo);
-            xk = select(xk, (float16)(hi), xk > hi);
+            xk = (xk < lo) ? (float16)(lo) : xk;
+            xk = (xk > hi) ? (float16)(hi) : xk;
         }
         outflag |= (xk < lo) | (xk > hi);
         int16 i;
         if ((UNI >> k) & 1) {
             float16 s = (xk - unif[2 * k]) * unif[2 * k + 1];
-            s = select(s, (float16)(0.0f), s < 0.0f);
-            s = select(s, (float16)((float)(len - 2)), s > (float)(len - 2));
+            s = (s < 0.0f) ? (float16)(0.0f) : s;
+            s = (s > (float)(len - 2)) ? (float16)((float)(len - 2)) : s;
             i = convert_int16(s);
             const float16 ai0 = G16(a, i, all);
             const float16 ai1 = G16(a, i + 1, all);
@@ -189,7 +189,7 @@ kernel void grid_eval16(const int n,
                 const int h = mm >> 1;
                 if (h > 0) {
                     const float16 ab = G16(a, b + h, all);
-                    b = select(b, b + h, ab <= xk);
+                    b = (ab <= xk) ? b + h : b;
                 }
                 mm -= h;
             }
@@ -197,7 +197,7 @@ kernel void grid_eval16(const int n,
         }
         const float16 ai = G16(a, i, all);
         t[k] = (xk - ai) * G16(rh + coff, i, all);
-        t[k] = select(t[k], (float16)(1.0f), xk == hi);
+        t[k] = (xk == hi) ? (float16)(1.0f) : t[k];
         base += i * stride[k];
     }
     int16 off[NC];
@@ -230,7 +230,7 @@ kernel void grid_eval16(const int n,
         }
         float16 res = c[0];
         if (OUTSIDE == OUTSIDE_NAN)
-            res = select(res, (float16)(NAN), outflag);
+            res = outflag ? (float16)(NAN) : res;
         __builtin_ia32_scattersiv16sf(out + p0 * V + v, m, lane * V, res, 4);
     }
 }
