@@ -52,8 +52,10 @@ _INT_MAX = 2**31 - 1
 #: fixed work-group size: PoCL compiles one work-group function per local size, so leaving the
 #: choice to it (it varies with the number of points) would recompile for new sizes
 _LOCAL_SIZE = 64
-#: work-group size (in work-items of 16 points) of the AVX-512 lane kernel grid_eval16
-_LOCAL_SIZE_LANES = 4
+#: points per work-group of the AVX-512 lane kernels (4 items of 16 float32 points, 8 of 8 float64)
+_LOCAL_POINTS_LANES = 64
+#: lane kernel and its points per work-item, per dtype
+_LANE_KERNELS = {np.dtype(np.float32): ("grid_eval16", 16), np.dtype(np.float64): ("grid_eval8", 8)}
 
 
 @dataclass(frozen=True)
@@ -147,19 +149,21 @@ def _run(
 ) -> np.ndarray:
     """Evaluate validated flat points ``xf`` (m, N) on the device; returns (m, V).
 
-    float32 on a CPU device uses ``grid_eval16`` (16 points per work-item, AVX-512 gathers) when
-    the device compiles it (PoCL defines ``__AVX512F__`` there), else ``grid_eval``;
-    ``lanes=False`` forces ``grid_eval``. Both give bitwise identical results.
+    A CPU device uses the lane kernel ``grid_eval16`` (float32, 16 points per work-item) or
+    ``grid_eval8`` (float64, 8 points) with AVX-512 gathers when the device compiles it (PoCL
+    defines ``__AVX512F__`` there), else ``grid_eval``; ``lanes=False`` forces ``grid_eval``.
+    Both give bitwise identical results.
     """
     rt = engine.get_runtime(device)
     code = engine.OUTSIDE_CODES["extrapolate" if outside == "raise" else outside]
     defines = {"N": prep.ndim, "V": prep.vsize, "UNI": prep.uni_mask, "OUTSIDE": code,
                "BSTEPS": prep.bsteps}
     kernel, ppi, local = "grid_eval", 1, _LOCAL_SIZE
-    if lanes and rt.is_cpu and prep.dtype == np.float32:
+    if lanes and rt.is_cpu:
         prog = rt.program("grid", prep.dtype, {**defines, "LANES16": 1})
-        if "grid_eval16" in _kernel_names(prog):
-            kernel, ppi, local = "grid_eval16", 16, _LOCAL_SIZE_LANES
+        name, lanes_ppi = _LANE_KERNELS[prep.dtype]
+        if name in _kernel_names(prog):
+            kernel, ppi, local = name, lanes_ppi, _LOCAL_POINTS_LANES // lanes_ppi
         else:
             prog = rt.program("grid", prep.dtype, defines)
     else:

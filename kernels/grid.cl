@@ -127,80 +127,105 @@ kernel void grid_eval(const int n,
     }
 }
 
-#if defined(__AVX512F__) && !REAL_IS_DOUBLE && defined(LANES16)
-/* PoCL on an AVX-512 CPU, float32: 16 points per work-item in the lanes of float16/int16, every
- * table read one hardware gather with 32-bit indices (the auto-vectorised kernel above gathers
- * with 64-bit addresses, 8 lanes per instruction). Same cell search, lambda and reduction as
- * grid_eval, lane by lane (bitwise identical results). The tail of the last item is masked for
- * the point loads and stores; the table gathers need no mask because every cell index is clamped
- * into its axis for every lane (masked lanes see x = 0). Oclgrind has no AVX-512, so it checks
- * grid_eval only. */
-#define G16(p, iv, m) __builtin_ia32_gathersiv16sf((float16)(0.0f), (p), (iv), (m), 4)
-kernel void grid_eval16(const int n,
-                        global const float *restrict x,
-                        global float *restrict out,
-                        global const float *restrict axes,
-                        global const float *restrict rh,
-                        global const float *restrict values,
-                        global const int *restrict meta,
-                        global const float *restrict unif)
+#if defined(__AVX512F__) && defined(LANES16)
+/* PoCL on an AVX-512 CPU: LN points per work-item in the lanes of one vector register (float32:
+ * grid_eval16, float16/int16; float64: grid_eval8, double8/int8), every table read one hardware
+ * gather with 32-bit indices (the auto-vectorised kernel above gathers with 64-bit addresses, 8
+ * lanes per instruction, and float64 grid_eval did not vectorise well). Same cell search, lambda
+ * and reduction as grid_eval, lane by lane (bitwise identical results). The tail of the last item
+ * is masked for the point loads and stores; the table gathers need no mask because every cell
+ * index is clamped into its axis for every lane (masked lanes see x = 0). Vector ?: instead of
+ * select() (an out-of-line call on PoCL 3.0). Oclgrind has no AVX-512, so it checks grid_eval
+ * only. */
+#if REAL_IS_DOUBLE
+#define LN 8
+#define GRID_LANES grid_eval8
+typedef double8 vreal_t;
+typedef int8 vint_t;
+typedef uchar lmask_t;
+#define GATHER(p, iv, m) __builtin_ia32_gathersiv8df((double8)(0.0), (p), (iv), (m), 8)
+#define SCATTER(p, m, iv, v) __builtin_ia32_scattersiv8df((p), (m), (iv), (v), 8)
+/* double8 comparisons give long8 masks: narrow them for the int8 index arithmetic */
+#define IMASK(c) __builtin_convertvector((c), int8)
+#define LANE_IDS ((int8)(0, 1, 2, 3, 4, 5, 6, 7))
+#define TO_VINT(s) convert_int8(s)
+#else
+#define LN 16
+#define GRID_LANES grid_eval16
+typedef float16 vreal_t;
+typedef int16 vint_t;
+typedef ushort lmask_t;
+#define GATHER(p, iv, m) __builtin_ia32_gathersiv16sf((float16)(0.0f), (p), (iv), (m), 4)
+#define SCATTER(p, m, iv, v) __builtin_ia32_scattersiv16sf((p), (m), (iv), (v), 4)
+#define IMASK(c) (c)
+#define LANE_IDS ((int16)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15))
+#define TO_VINT(s) convert_int16(s)
+#endif
+kernel void GRID_LANES(const int n,
+                       global const real_t *restrict x,
+                       global real_t *restrict out,
+                       global const real_t *restrict axes,
+                       global const real_t *restrict rh,
+                       global const real_t *restrict values,
+                       global const int *restrict meta,
+                       global const real_t *restrict unif)
 {
-    const int p0 = (int)get_global_id(0) * 16;
+    const int p0 = (int)get_global_id(0) * LN;
     if (p0 >= n)
         return;
-    const int cnt = min(16, n - p0);
-    const ushort m = (ushort)((1u << cnt) - 1u);
-    const ushort all = (ushort)0xffff;
-    const int16 lane = (int16)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
-    float16 t[N];
+    const int cnt = min(LN, n - p0);
+    const lmask_t m = (lmask_t)((1u << cnt) - 1u);
+    const lmask_t all = (lmask_t)((1u << LN) - 1u);
+    const vint_t lane = LANE_IDS;
+    vreal_t t[N];
     int stride[N];
-    int16 base = (int16)(0);
-    int16 outflag = (int16)(0);
+    vint_t base = (vint_t)(0);
+    vint_t outflag = (vint_t)(0);
 #pragma unroll
     for (int k = 0; k < N; ++k) {
         const int noff = meta[META * k];
         const int coff = meta[META * k + 1];
         const int len = meta[META * k + 2];
         stride[k] = meta[META * k + 3];
-        global const float *a = axes + noff;
-        float16 xk = G16(x + p0 * N + k, lane * N, m);
-        const float lo = a[0];
-        const float hi = a[len - 1];
+        global const real_t *a = axes + noff;
+        vreal_t xk = GATHER(x + p0 * N + k, lane * N, m);
+        const real_t lo = a[0];
+        const real_t hi = a[len - 1];
         if (OUTSIDE == OUTSIDE_CLAMP) {
-            xk = (xk < lo) ? (float16)(lo) : xk;
-            xk = (xk > hi) ? (float16)(hi) : xk;
+            xk = (xk < lo) ? (vreal_t)(lo) : xk;
+            xk = (xk > hi) ? (vreal_t)(hi) : xk;
         }
-        outflag |= (xk < lo) | (xk > hi);
-        int16 i;
+        outflag |= IMASK((xk < lo) | (xk > hi));
+        vint_t i;
         if ((UNI >> k) & 1) {
-            float16 s = (xk - unif[2 * k]) * unif[2 * k + 1];
-            s = (s < 0.0f) ? (float16)(0.0f) : s;
-            s = (s > (float)(len - 2)) ? (float16)((float)(len - 2)) : s;
-            i = convert_int16(s);
-            const float16 ai0 = G16(a, i, all);
-            const float16 ai1 = G16(a, i + 1, all);
-            i += (i > 0) & (xk < ai0);          /* -1 where the estimate is one too high */
-            i -= (i < len - 2) & (xk >= ai1);   /* +1 where it is one too low */
+            vreal_t s = (xk - unif[2 * k]) * unif[2 * k + 1];
+            s = (s < REAL(0)) ? (vreal_t)(REAL(0)) : s;
+            s = (s > (real_t)(len - 2)) ? (vreal_t)((real_t)(len - 2)) : s;
+            i = TO_VINT(s);
+            const vreal_t ai0 = GATHER(a, i, all);
+            const vreal_t ai1 = GATHER(a, i + 1, all);
+            i += (i > 0) & IMASK(xk < ai0);        /* -1 where the estimate is one too high */
+            i -= (i < len - 2) & IMASK(xk >= ai1); /* +1 where it is one too low */
         } else {
-            int16 b = (int16)(0);
+            vint_t b = (vint_t)(0);
             int mm = len - 1;
 #pragma unroll
             for (int step = 0; step < BSTEPS; ++step) {
                 const int h = mm >> 1;
                 if (h > 0) {
-                    const float16 ab = G16(a, b + h, all);
-                    b = (ab <= xk) ? b + h : b;
+                    const vreal_t ab = GATHER(a, b + h, all);
+                    b = IMASK(ab <= xk) ? b + h : b;
                 }
                 mm -= h;
             }
             i = b;
         }
-        const float16 ai = G16(a, i, all);
-        t[k] = (xk - ai) * G16(rh + coff, i, all);
-        t[k] = (xk == hi) ? (float16)(1.0f) : t[k];
+        const vreal_t ai = GATHER(a, i, all);
+        t[k] = (xk - ai) * GATHER(rh + coff, i, all);
+        t[k] = (xk == hi) ? (vreal_t)(REAL(1)) : t[k];
         base += i * stride[k];
     }
-    int16 off[NC];
+    vint_t off[NC];
 #pragma unroll
     for (int c = 0; c < NC; ++c) {
         int o = 0;
@@ -209,18 +234,18 @@ kernel void grid_eval16(const int n,
             o += ((c >> k) & 1) * stride[k];
         off[c] = base + o;
     }
-    float16 w0[N];
+    vreal_t w0[N];
 #pragma unroll
     for (int k = 0; k < N; ++k)
-        w0[k] = 1.0f - t[k];
+        w0[k] = REAL(1) - t[k];
 #if V <= 16
 #pragma unroll
 #endif
     for (int v = 0; v < V; ++v) {
-        float16 c[NC];
+        vreal_t c[NC];
 #pragma unroll
         for (int j = 0; j < NC; ++j)
-            c[j] = G16(values + v, off[j], all);
+            c[j] = GATHER(values + v, off[j], all);
 #pragma unroll
         for (int k = 0; k < N; ++k) {
             const int nh = NC >> (k + 1);
@@ -228,10 +253,15 @@ kernel void grid_eval16(const int n,
             for (int j = 0; j < nh; ++j)
                 c[j] = w0[k] * c[2 * j] + t[k] * c[2 * j + 1];
         }
-        float16 res = c[0];
-        if (OUTSIDE == OUTSIDE_NAN)
-            res = outflag ? (float16)(NAN) : res;
-        __builtin_ia32_scattersiv16sf(out + p0 * V + v, m, lane * V, res, 4);
+        vreal_t res = c[0];
+        if (OUTSIDE == OUTSIDE_NAN) {
+#if REAL_IS_DOUBLE
+            res = __builtin_convertvector(outflag, long8) ? (vreal_t)(REAL_NAN) : res;
+#else
+            res = outflag ? (vreal_t)(REAL_NAN) : res;
+#endif
+        }
+        SCATTER(out + p0 * V + v, m, lane * V, res);
     }
 }
 #endif

@@ -283,6 +283,31 @@ def test_lane_kernel_equals_scalar_kernel(ndim: int, vshape: tuple, outside: str
         assert st_["kernel"] == "grid_eval16"  # PoCL on this CPU takes the lane kernel
 
 
+@pytest.mark.parametrize(("ndim", "vshape", "outside"),
+                         [*LANE_CASES, (3, (3,), "extrapolate"), (2, (), "clamp")])
+def test_float64_lane_kernel_equals_scalar_kernel(ndim: int, vshape: tuple, outside: str) -> None:
+    # float64 on a CPU: grid_eval8 (8 points per item, AVX-512 gathers) where PoCL compiles it;
+    # bitwise equal to grid_eval (partial items, binary-search axes and the outside rules included)
+    rng = np.random.default_rng(100 + ndim + 7 * len(vshape))
+    axes = make_axes(ndim, rng)
+    if ndim >= 2:
+        axes[1] = np.sort(rng.uniform(-2.0, 3.0, 9))  # irregular: the binary search
+    values = rng.normal(size=(*[a.size for a in axes], *vshape))
+    ax, v = check_grid(axes, values, np.dtype(np.float64))
+    prep = _prepare(ax, v)
+    for m in (1, 7, 8, 9, size(1003)):
+        x = points_for(axes, m, rng, pad=0.3)
+        st_: dict = {}
+        a = _run(prep, x, outside, stats=st_)
+        b = _run(prep, x, outside, lanes=False)
+        assert np.array_equal(a, b, equal_nan=True), (m, st_["kernel"])
+    info = Path("/proc/cpuinfo")
+    avx512 = info.exists() and "avx512f" in info.read_text()
+    rt = engine.get_runtime()
+    if rt.is_cpu and avx512 and "portable computing language" in rt.name.lower():
+        assert st_["kernel"] == "grid_eval8"
+
+
 def test_nearly_uniform_axis_finds_exact_cells(dtype: type) -> None:
     # nodes within 1% of uniform: the arithmetic estimate is corrected to the exact cell
     a = np.linspace(0, 10, 11)
