@@ -24,6 +24,9 @@
  * already faulted in, best of 9, quiet machine): shuffle ~280, swizzle ~570-650 M points/s of
  * kernel time. Other DIM / VW keep the generic shuffle().
  *
+ * Memory access: see GLOAD / GSTORE / CLOAD (no vloadN / vstoreN calls in the full-block path;
+ * with them removed the same case went from ~350 to ~680 M points/s on a busy machine, A/B).
+ *
  * Each level of the triangle is  b_j <- u*b_j + v*b_{j+1}  with u = 1 - v, written as a*b + c
  * so that PoCL contracts it to a hardware FMA (the fma() builtin is far slower there). With N,
  * DIM and VW known at compile time the loops unroll and the triangle lives in registers.
@@ -55,6 +58,8 @@ typedef CAT(float, VW) vec_t;
 #endif
 #define VLOAD(p) CAT(vload, VW)(0, (p))
 #define VSTORE(val, p) CAT(vstore, VW)((val), 0, (p))
+#endif
+#if VW > 1
 #if REAL_IS_DOUBLE
 typedef CAT(ulong, VW) uvec_t; /* shuffle() masks match the element size */
 typedef ulong uidx_t;
@@ -71,6 +76,24 @@ typedef uint uidx_t;
 #else
 #define IOTA ((uvec_t)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15))
 #endif
+#endif
+
+#if VW == 1 || defined(BZ_VLOAD)
+#define GLOAD(p) VLOAD(p)
+#define GSTORE(val, p) VSTORE(val, p)
+#define CLOAD(p) VLOAD(p)
+#else
+/* PoCL 3.0 compiles vloadN/vstoreN to out-of-line calls (vstore16: three partial stores and a
+ * vzeroupper, so every live vector is spilled around each call). Global memory of the user's
+ * arrays is only element-aligned: a packed struct gives an unaligned vector access (one
+ * vmovups); the control-point table is a buffer of its own, aligned to the vector size at every
+ * (k, j) offset, so it is read as vectors directly. */
+typedef struct __attribute__((packed)) {
+    vec_t v;
+} vec_packed_t;
+#define GLOAD(p) (((global const vec_packed_t *)(p))->v)
+#define GSTORE(val, p) (((global vec_packed_t *)(p))->v = (val))
+#define CLOAD(p) (*(global const vec_t *)(p))
 #endif
 
 /* Constant-index swizzles: XSk(v) = lanes (k*VW + i) / DIM, i = 0..VW-1, of v (see Layout). */
@@ -159,7 +182,7 @@ kernel void bezier_eval(const int n,
      * and only valid slots are stored, so no out-of-range address is read or written */
     vec_t xv;
     if (m == VW) {
-        xv = VLOAD(x + i0);
+        xv = GLOAD(x + i0);
     } else {
         real_t xs[VW];
 #pragma unroll
@@ -186,7 +209,7 @@ kernel void bezier_eval(const int n,
         vec_t b[N + 1];
 #pragma unroll
         for (int j = 0; j <= N; ++j) {
-            b[j] = VLOAD(ck + j * VW);
+            b[j] = CLOAD(ck + j * VW);
         }
 #pragma unroll
         for (int r = 1; r <= N; ++r) {
@@ -196,7 +219,7 @@ kernel void bezier_eval(const int n,
             }
         }
         if (m == VW) {
-            VSTORE(b[0], o + k * VW);
+            GSTORE(b[0], o + k * VW);
         } else {
             real_t res[VW];
             VSTORE(b[0], res);
