@@ -20,9 +20,9 @@
  *
  * The permutation is a swizzle with constant indices (XS0..XS3 below) for DIM 1..4 and VW 4, 8,
  * 16: PoCL 3.0 compiles those to single in-register permutes, whereas shuffle() becomes an
- * out-of-line call per vector. Measured (degree 5, 3-D, float32, 1e7 points, output array
+ * out-of-line call per vector (the code before this version used it for every DIM). Measured (degree 5, 3-D, float32, 1e7 points, output array
  * already faulted in, best of 9, quiet machine): shuffle ~280, swizzle ~570-650 M points/s of
- * kernel time. Other DIM / VW keep the generic shuffle().
+ * kernel time. Other DIM / VW gather the lanes through a private union (lanes_t).
  *
  * Memory access: see GLOAD / GSTORE / CLOAD (no vloadN / vstoreN calls in the full-block path;
  * with them removed the same case went from ~350 to ~680 M points/s on a busy machine, A/B).
@@ -48,46 +48,30 @@
 
 #if VW == 1
 typedef real_t vec_t;
-#define VLOAD(p) (*(p))
-#define VSTORE(val, p) (*(p) = (val))
-#else
-#if REAL_IS_DOUBLE
+#elif REAL_IS_DOUBLE
 typedef CAT(double, VW) vec_t;
 #else
 typedef CAT(float, VW) vec_t;
 #endif
-#define VLOAD(p) CAT(vload, VW)(0, (p))
-#define VSTORE(val, p) CAT(vstore, VW)((val), 0, (p))
-#endif
-#if VW > 1
-#if REAL_IS_DOUBLE
-typedef CAT(ulong, VW) uvec_t; /* shuffle() masks match the element size */
-typedef ulong uidx_t;
-#else
-typedef CAT(uint, VW) uvec_t;
-typedef uint uidx_t;
-#endif
-#if VW == 2
-#define IOTA ((uvec_t)(0, 1))
-#elif VW == 4
-#define IOTA ((uvec_t)(0, 1, 2, 3))
-#elif VW == 8
-#define IOTA ((uvec_t)(0, 1, 2, 3, 4, 5, 6, 7))
-#else
-#define IOTA ((uvec_t)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15))
-#endif
-#endif
 
-#if VW == 1 || defined(BZ_VLOAD)
-#define GLOAD(p) VLOAD(p)
-#define GSTORE(val, p) VSTORE(val, p)
-#define CLOAD(p) VLOAD(p)
+/* A vector and its lanes (type punning through a union is defined in OpenCL C); with constant
+ * lane indices the compiler keeps it in registers. */
+typedef union {
+    vec_t v;
+    real_t s[VW];
+} lanes_t;
+
+#if VW == 1
+#define GLOAD(p) (*(p))
+#define GSTORE(val, p) (*(p) = (val))
+#define CLOAD(p) (*(p))
 #else
 /* PoCL 3.0 compiles vloadN/vstoreN to out-of-line calls (vstore16: three partial stores and a
  * vzeroupper, so every live vector is spilled around each call). Global memory of the user's
  * arrays is only element-aligned: a packed struct gives an unaligned vector access (one
  * vmovups); the control-point table is a buffer of its own, aligned to the vector size at every
- * (k, j) offset, so it is read as vectors directly. */
+ * (k, j) offset, so it is read as vectors directly. The private lanes_t union replaces the
+ * private vloadN/vstoreN of the tail block and of the generic permutation. */
 typedef struct __attribute__((packed)) {
     vec_t v;
 } vec_packed_t;
@@ -184,13 +168,17 @@ kernel void bezier_eval(const int n,
     if (m == VW) {
         xv = GLOAD(x + i0);
     } else {
-        real_t xs[VW];
+        lanes_t xs;
 #pragma unroll
         for (int l = 0; l < VW; ++l) {
-            xs[l] = x[i0 + (l < m ? l : m - 1)];
+            xs.s[l] = x[i0 + (l < m ? l : m - 1)];
         }
-        xv = VLOAD(xs);
+        xv = xs.v;
     }
+#if VW > 1 && !HAVE_SWZ
+    lanes_t xb;
+    xb.v = xv;
+#endif
 
     global real_t *o = out + i0 * DIM;
     UNROLL_DIM
@@ -201,8 +189,12 @@ kernel void bezier_eval(const int n,
         const vec_t v = XSEL(xv, k); /* k is a constant once the loop is unrolled */
 #else
         /* lane i of vector k is component (k*VW + i) % DIM of point (k*VW + i) / DIM */
-        const uvec_t sel = ((uidx_t)(k * VW) + IOTA) / (uidx_t)DIM;
-        const vec_t v = shuffle(xv, sel);
+        lanes_t xk;
+#pragma unroll
+        for (int l = 0; l < VW; ++l) {
+            xk.s[l] = xb.s[(k * VW + l) / DIM];
+        }
+        const vec_t v = xk.v;
 #endif
         const vec_t u = (real_t)1 - v;
         global const real_t *ck = ct + (long)k * (N + 1) * VW;
@@ -221,11 +213,11 @@ kernel void bezier_eval(const int n,
         if (m == VW) {
             GSTORE(b[0], o + k * VW);
         } else {
-            real_t res[VW];
-            VSTORE(b[0], res);
+            lanes_t res;
+            res.v = b[0];
             for (int i = 0; i < VW; ++i) {
                 if (k * VW + i < m * DIM) {
-                    o[k * VW + i] = res[i];
+                    o[k * VW + i] = res.s[i];
                 }
             }
         }
