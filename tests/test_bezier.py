@@ -406,3 +406,24 @@ def test_kernel_lane_layouts(dt: type, vw: int, dim: int) -> None:
                            outputs=[((dim,), dt)], consts=[_slot_table(c.astype(dt), vw)],
                            points_per_item=vw)
     _check(out, _bpoly(c.astype(dt), x.astype(dt)), dt, 5, float(np.abs(c).max()))
+
+
+def test_default_chunk(monkeypatch: pytest.MonkeyPatch) -> None:
+    # zero-copy (CPU) devices: one launch per largest allocation unless CLINTERP_CHUNK is set
+    from clinterp import engine
+
+    rng = _rng("default-chunk")
+    c = rng.standard_normal((6, 3))
+    x = rng.random(1000)
+    want = _bpoly(c, x)
+    st_: dict = {}
+    got = bezier_evaluate_cl(c, x, stats=st_)
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-13)
+    if engine.get_runtime().zero_copy:
+        assert st_["chunks"] == 1
+        assert st_["chunk"] == min(engine.get_runtime().max_alloc // (8 * 4), 2**31 - 1)
+    monkeypatch.setenv("CLINTERP_CHUNK", "300")
+    st_ = {}
+    got = bezier_evaluate_cl(c, x, stats=st_)
+    assert st_["chunks"] == 4 and st_["chunk"] == 300
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-13)
