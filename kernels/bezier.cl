@@ -20,12 +20,14 @@
  *
  * The permutation is a swizzle with constant indices (XS0..XS3 below) for DIM 1..4 and VW 4, 8,
  * 16: PoCL 3.0 compiles those to single in-register permutes, whereas shuffle() becomes an
- * out-of-line call per vector (the code before this version used it for every DIM). Measured (degree 5, 3-D, float32, 1e7 points, output array
- * already faulted in, best of 9, quiet machine): shuffle ~280, swizzle ~570-650 M points/s of
- * kernel time. Other DIM / VW gather the lanes through a private union (lanes_t).
+ * out-of-line call per vector. Other DIM / VW gather the lanes through a private union
+ * (lanes_t). Memory access: see GLOAD / GSTORE / CLOAD (no vloadN / vstoreN calls either).
  *
- * Memory access: see GLOAD / GSTORE / CLOAD (no vloadN / vstoreN calls in the full-block path;
- * with them removed the same case went from ~350 to ~680 M points/s on a busy machine, A/B).
+ * Measured (degree 5, 3-D, float32, 1e7 points, kernel time, output pages already present,
+ * best of 5-9 interleaved A/B runs in one process; the shared machine moves absolute figures by
+ * up to 2x): shuffle() ~260-280, swizzles ~330-570, swizzles without vloadN/vstoreN ~610-680
+ * M points/s (~16 GB/s counting the write-allocate reads, i.e. near the memory bound). Into a
+ * freshly allocated output the OS zeroes each page on first touch inside the kernel: ~340.
  *
  * Each level of the triangle is  b_j <- u*b_j + v*b_{j+1}  with u = 1 - v, written as a*b + c
  * so that PoCL contracts it to a hardware FMA (the fma() builtin is far slower there). With N,
