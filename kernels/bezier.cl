@@ -146,11 +146,51 @@ typedef struct __attribute__((packed)) {
 #endif
 #endif
 
-/* Full unrolling over the value components only while the code stays small. */
-#if DIM <= 8
-#define UNROLL_DIM _Pragma("unroll")
+/* The parameters of output vector k (k a constant once the loops are unrolled): lanes
+ * (k*VW + i) / DIM of the block's x (xv; its lanes xb for the generic gather). */
+#if VW == 1
+#define XK(k) xv
+#elif HAVE_SWZ
+#define XK(k) XSEL(xv, k)
 #else
-#define UNROLL_DIM _Pragma("unroll 1")
+#define XK(k) gather_lanes(xb, (k))
+static inline vec_t gather_lanes(const lanes_t xb, const int k)
+{
+    lanes_t xk;
+#pragma unroll
+    for (int l = 0; l < VW; ++l) {
+        xk.s[l] = xb.s[(k * VW + l) / DIM];
+    }
+    return xk.v;
+}
+#endif
+
+/* Store output vector k of a block with m valid points (contiguous; a tail block stores its
+ * valid slots one by one). */
+#define STORE_K(k, val)                                                                    \
+    do {                                                                                    \
+        if (m == VW) {                                                                      \
+            GSTORE((val), o + (k) * VW);                                                    \
+        } else {                                                                            \
+            lanes_t res_;                                                                   \
+            res_.v = (val);                                                                 \
+            for (int i_ = 0; i_ < VW; ++i_) {                                               \
+                if ((k) * VW + i_ < m * DIM) {                                              \
+                    o[(k) * VW + i_] = res_.s[i_];                                          \
+                }                                                                           \
+            }                                                                               \
+        }                                                                                   \
+    } while (0)
+
+/* DIM <= 8: the DIM triangles advance together, level by level (the component loop innermost),
+ * so the out-of-order core overlaps DIM independent dependency chains instead of waiting on one
+ * chain of N dependent levels (A/B, float32, 1e6 points: degree 15 ~59 -> ~127, degree 30
+ * ~15 -> ~36 M points/s; degree 5 is memory-bound and unchanged). Larger DIM: one component at
+ * a time, not unrolled, so that the code stays small. */
+#if DIM <= 8
+#define INTERLEAVE 1
+#else
+#define INTERLEAVE 0
 #endif
 
 kernel void bezier_eval(const int n,
@@ -183,21 +223,35 @@ kernel void bezier_eval(const int n,
 #endif
 
     global real_t *o = out + i0 * DIM;
-    UNROLL_DIM
-    for (int k = 0; k < DIM; ++k) {
-#if VW == 1
-        const vec_t v = xv;
-#elif HAVE_SWZ
-        const vec_t v = XSEL(xv, k); /* k is a constant once the loop is unrolled */
-#else
-        /* lane i of vector k is component (k*VW + i) % DIM of point (k*VW + i) / DIM */
-        lanes_t xk;
+#if INTERLEAVE
+    vec_t vk[DIM], uk[DIM], bk[DIM][N + 1];
 #pragma unroll
-        for (int l = 0; l < VW; ++l) {
-            xk.s[l] = xb.s[(k * VW + l) / DIM];
+    for (int k = 0; k < DIM; ++k) {
+        vk[k] = XK(k);
+        uk[k] = (real_t)1 - vk[k];
+#pragma unroll
+        for (int j = 0; j <= N; ++j) {
+            bk[k][j] = CLOAD(ct + ((long)k * (N + 1) + j) * VW);
         }
-        const vec_t v = xk.v;
-#endif
+    }
+#pragma unroll
+    for (int r = 1; r <= N; ++r) {
+#pragma unroll
+        for (int j = 0; j <= N - r; ++j) {
+#pragma unroll
+            for (int k = 0; k < DIM; ++k) {
+                bk[k][j] = uk[k] * bk[k][j] + vk[k] * bk[k][j + 1];
+            }
+        }
+    }
+#pragma unroll
+    for (int k = 0; k < DIM; ++k) {
+        STORE_K(k, bk[k][0]);
+    }
+#else
+#pragma unroll 1
+    for (int k = 0; k < DIM; ++k) {
+        const vec_t v = XK(k);
         const vec_t u = (real_t)1 - v;
         global const real_t *ck = ct + (long)k * (N + 1) * VW;
         vec_t b[N + 1];
@@ -212,16 +266,7 @@ kernel void bezier_eval(const int n,
                 b[j] = u * b[j] + v * b[j + 1];
             }
         }
-        if (m == VW) {
-            GSTORE(b[0], o + k * VW);
-        } else {
-            lanes_t res;
-            res.v = b[0];
-            for (int i = 0; i < VW; ++i) {
-                if (k * VW + i < m * DIM) {
-                    o[k * VW + i] = res.s[i];
-                }
-            }
-        }
+        STORE_K(k, b[0]);
     }
+#endif
 }
