@@ -427,3 +427,14 @@ def test_default_chunk(monkeypatch: pytest.MonkeyPatch) -> None:
     got = bezier_evaluate_cl(c, x, stats=st_)
     assert st_["chunks"] == 4 and st_["chunk"] == 300
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-13)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("dtype_", [np.float32, np.float64], ids=["float32", "float64"])
+def test_max_kernel_degree(dtype_: type) -> None:
+    # the largest unrolled kernel (degree 64, 3-D; ~6 s to compile) over many work-groups: the
+    # shuffle() version of bezier.cl crashed PoCL here (float32, 16 lanes, 5e4 points)
+    rng = _rng("maxdeg", dtype_)
+    c = rng.standard_normal((MAX_KERNEL_DEGREE + 1, 3)).astype(dtype_)
+    x = rng.random(size(50_000)).astype(dtype_)
+    _check(Bezier(c)(x), _bpoly(c, x), dtype_, MAX_KERNEL_DEGREE, float(np.abs(c).max()))
