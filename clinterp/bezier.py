@@ -30,15 +30,17 @@ __all__ = ["MAX_KERNEL_DEGREE", "Bezier", "bezier_evaluate_cl"]
 MAX_KERNEL_DEGREE = 64
 
 
-def _lanes(dtype: np.dtype, degree: int) -> int:
+def _lanes(dtype: np.dtype) -> int:
     """Points per work-item: the vector width (measured on PoCL, AVX-512, 2 cores).
 
-    float32: 16 lanes at every degree (at degree 30, 3-D: ~15-18 M points/s against ~11 with
-    8 lanes). float64: 8 lanes, 4 above degree 16 (degree 30: ~11 against ~7 M points/s).
+    float32: 16 lanes at every degree (degree 64, 3-D: ~5 M points/s against ~3 with 8 lanes).
+    float64: 8 lanes at every degree since the triangles of the components advance together in
+    bezier.cl (3-D, 1e6 points, A/B: degree 20 ~27-43 against ~17-24, degree 30 ~17-22 against
+    ~9-10 M points/s with 4 lanes).
     """
     if dtype == np.float32:
         return 16
-    return 8 if degree <= 16 else 4
+    return 8
 
 
 def _slot_table(d: np.ndarray, vw: int) -> np.ndarray:
@@ -112,7 +114,7 @@ def _evaluate_cl(
         return np.zeros((*x.shape, *vshape), dtype=dt)
     rt = engine.get_runtime(device)
     rt.check_dtype(dt)
-    vw = _lanes(dt, degree)
+    vw = _lanes(dt)
     prog = rt.program("bezier", dt, {"N": degree, "DIM": dim, "VW": vw})
     if chunk is None and rt.zero_copy and not os.environ.get("CLINTERP_CHUNK", "").strip():
         # zero-copy (CPU) device: a chunk bounds no transfer buffer here, and every launch
