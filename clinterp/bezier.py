@@ -8,7 +8,6 @@ and ``stats``).
 from __future__ import annotations
 
 import math
-import os
 from typing import Any
 
 import numpy as np
@@ -116,11 +115,6 @@ def _evaluate_cl(
     rt.check_dtype(dt)
     vw = _lanes(dt)
     prog = rt.program("bezier", dt, {"N": degree, "DIM": dim, "VW": vw})
-    if chunk is None and rt.zero_copy and not os.environ.get("CLINTERP_CHUNK", "").strip():
-        # zero-copy (CPU) device: a chunk bounds no transfer buffer here, and every launch
-        # ends with the cores waiting on its last work-groups; one launch per largest
-        # allocation (degree 5, 3-D, float32, 1e7 points: ~27 -> ~24 ms of kernel time)
-        chunk = max(1, rt.max_alloc // (dt.itemsize * (1 + dim)))
     (out,) = engine.launch(
         rt,
         prog,

@@ -356,9 +356,20 @@ def get_runtime(device: Any = None) -> Runtime:
 
 
 def default_chunk(rt: Runtime, bytes_per_point: int) -> int:
-    """Points per chunk: :data:`DEFAULT_CHUNK`, bounded by the device's largest allocation."""
+    """Points per chunk, bounded by the device's largest allocation.
+
+    ``CLINTERP_CHUNK`` when set; else, on zero-copy (CPU) devices, as many points as the largest
+    allocation holds (a chunk there bounds no transfer buffer, and each extra launch ends with the
+    cores waiting for its last work-groups: degree-5 Bezier, 1e7 points, float32: kernel time
+    ~27 -> ~24 ms); else :data:`DEFAULT_CHUNK`.
+    """
     env = os.environ.get("CLINTERP_CHUNK", "").strip()
-    chunk = int(env) if env.isdigit() and int(env) > 0 else DEFAULT_CHUNK
+    if env.isdigit() and int(env) > 0:
+        chunk = int(env)
+    elif rt.zero_copy:
+        chunk = 2**31 - 1
+    else:
+        chunk = DEFAULT_CHUNK
     if bytes_per_point > 0:
         chunk = min(chunk, max(1, rt.max_alloc // bytes_per_point))
     return chunk

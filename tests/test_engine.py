@@ -168,8 +168,11 @@ def test_launch_checks_input_length():
 
 
 def test_default_chunk_bounded_by_max_allocation(monkeypatch):
-    rt = engine.get_runtime()
+    rt = engine.Runtime(engine.get_runtime().device)
+    rt.zero_copy = False
     assert engine.default_chunk(rt, 24) == min(engine.DEFAULT_CHUNK, rt.max_alloc // 24)
     assert engine.default_chunk(rt, rt.max_alloc) == 1
+    rt.zero_copy = True  # one launch per largest allocation
+    assert engine.default_chunk(rt, 24) == min(2**31 - 1, rt.max_alloc // 24)
     monkeypatch.setenv("CLINTERP_CHUNK", "1000")
     assert engine.default_chunk(rt, 24) == 1000
