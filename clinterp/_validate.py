@@ -114,8 +114,14 @@ def check_finite(arr: np.ndarray, name: str) -> None:
     """Raise :class:`ValueError` if ``arr`` holds NaN or infinities, saying how many and where."""
     if arr.dtype.kind != "f" or arr.size == 0:
         return
-    # fast exact test without a temporary: min and max propagate NaN, so both are finite
-    # exactly when every value is
+    # Fast exact tests without a temporary. x.x is a sum of non-negative terms, so it is finite
+    # when every value is finite and not too large (one BLAS pass); on overflow fall back to min
+    # and max, which propagate NaN and are finite exactly when every value is.
+    if arr.flags.c_contiguous and arr.size >= 4096:
+        flat = arr.reshape(-1)
+        with np.errstate(over="ignore", invalid="ignore"):
+            if np.isfinite(np.dot(flat, flat)):
+                return
     if np.isfinite(arr.min()) and np.isfinite(arr.max()):
         return
     ok = np.isfinite(arr)
