@@ -17,7 +17,14 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .._validate import as_real_array, check_int, check_knots, check_outside, result_dtype
+from .._validate import (
+    as_real_array,
+    check_finite,
+    check_int,
+    check_knots,
+    check_outside,
+    result_dtype,
+)
 from ..errors import OutsideDomainError
 from .bernstein import bernstein_basis
 from .bspline import bspline_basis
@@ -88,15 +95,7 @@ def check_points(x: ArrayLike, ndim: int, dtype: np.dtype | None = None) -> np.n
             f"x must have shape (..., {ndim}) (last axis = number of dimensions N={ndim}), "
             f"got shape {x.shape}"
         )
-    if x.size and x.dtype.kind == "f":
-        # min/max propagate NaN and expose infinities: two fast reductions instead of isfinite
-        if not (np.isfinite(np.min(x)) and np.isfinite(np.max(x))):
-            bad = ~np.isfinite(x)
-            first = np.unravel_index(int(np.argmax(bad)), x.shape)
-            raise ValueError(
-                f"x must be finite: {int(np.count_nonzero(bad))} of {x.size} values are NaN or "
-                f"infinite (first at index {tuple(int(i) for i in first)}: {x[first]})"
-            )
+    check_finite(x, "x")
     return x
 
 
