@@ -136,7 +136,13 @@ kernel void grid_eval(const int n,
  * is masked for the point loads and stores; the table gathers need no mask because every cell
  * index is clamped into its axis for every lane (masked lanes see x = 0). Vector ?: instead of
  * select() (an out-of-line call on PoCL 3.0). Oclgrind has no AVX-512, so it checks grid_eval
- * only. */
+ * only.
+ * Tried and dropped (A/B at 64^3 x 3, 1e7 points, min of 9, busy 2-core machine): whole-vector
+ * point loads / value stores de-interleaved with __builtin_shufflevector (vload16: ~96 -> ~136 ms,
+ * an out-of-line call; through an aligned(4) vector typedef: ~96 -> ~96 ms, no gain); value
+ * pairs v, v+1 fetched by 64-bit gathers of 8 lanes (~146 -> ~159 ms); work-groups of 256..4096
+ * points instead of 64 (within noise). A 4^3 table runs ~1.5x faster than 64^3 (3 MB, L3): the
+ * rest is the corner reads' cache misses. */
 #if REAL_IS_DOUBLE
 #define LN 8
 #define GRID_LANES grid_eval8
