@@ -12,6 +12,7 @@ returns numpy arrays.
 from __future__ import annotations
 
 import os
+import sys
 import threading
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -33,6 +34,7 @@ __all__ = [
     "get_runtime",
     "kernel_source",
     "launch",
+    "output_pool",
 ]
 
 #: integer codes of the ``outside=`` rules passed to kernels (see kernels/common.h)
@@ -375,6 +377,86 @@ def default_chunk(rt: Runtime, bytes_per_point: int) -> int:
     return chunk
 
 
+class OutputPool:
+    """Reuses the memory of large result arrays once nobody references them any more.
+
+    A fresh multi-megabyte numpy array costs the operating system a page fault and a zeroed page
+    per 4 KiB (or 2 MiB huge page) on first touch, inside the kernel: for ten million 3-D float32
+    results that is about 18 ms, as long as a fast kernel takes for the whole evaluation. Like the
+    caching allocators of CuPy and PyTorch, the pool keeps the blocks of earlier results and hands
+    one out again when the same size is asked for and no array still refers to it (CPython's
+    reference count of the block: every view of it keeps it alive, so a block still visible to
+    the caller is never reused).
+
+    Free blocks are kept up to ``CLINTERP_POOL_BYTES`` bytes (default 1 GiB; 0 disables the pool);
+    arrays below ``min_bytes`` are allocated directly. :meth:`release` drops the free blocks.
+    """
+
+    def __init__(self, limit: int | None = None, min_bytes: int = 1 << 22) -> None:
+        if limit is None:
+            env = os.environ.get("CLINTERP_POOL_BYTES", "").strip()
+            limit = int(env) if env.isdigit() else 1 << 30
+        self.limit = limit
+        self.min_bytes = min_bytes
+        self._lock = threading.Lock()
+        # the reference count of a block that only the pool holds, measured through the same
+        # code path as every later test (so it does not depend on the interpreter's details)
+        self._blocks: list[np.ndarray] = [np.empty(1, np.uint8)]
+        self._baseline = self._refs(0)
+        self._blocks = []
+
+    def _refs(self, i: int) -> int:
+        return sys.getrefcount(self._blocks[i])
+
+    def _is_free(self, i: int) -> bool:
+        return self._refs(i) <= self._baseline
+
+    def empty(self, shape: tuple[int, ...], dtype: Any) -> np.ndarray:
+        """An uninitialised C-contiguous array, from a free block when one fits exactly."""
+        dtype = np.dtype(dtype)
+        nbytes = int(np.prod(shape, dtype=np.int64)) * dtype.itemsize
+        if self.limit <= 0 or nbytes < self.min_bytes:
+            return np.empty(shape, dtype)
+        with self._lock:
+            for i in range(len(self._blocks)):
+                if self._blocks[i].nbytes == nbytes and self._is_free(i):
+                    self._blocks.append(self._blocks.pop(i))  # most recently used last
+                    return self._blocks[-1].view(dtype).reshape(shape)
+            self._trim(self.limit - nbytes)
+            self._blocks.append(np.empty(nbytes, np.uint8))
+            return self._blocks[-1].view(dtype).reshape(shape)
+
+    def _trim(self, keep: int) -> None:
+        """Drop the oldest free blocks until the free ones hold at most ``keep`` bytes."""
+        free = [i for i in range(len(self._blocks)) if self._is_free(i)]
+        total = sum(self._blocks[i].nbytes for i in free)
+        drop = set()
+        for i in free:  # oldest first
+            if total <= max(keep, 0):
+                break
+            total -= self._blocks[i].nbytes
+            drop.add(i)
+        if drop:
+            self._blocks = [b for i, b in enumerate(self._blocks) if i not in drop]
+
+    def release(self) -> None:
+        """Forget every block (the memory of those no array refers to is returned)."""
+        with self._lock:
+            self._blocks = []
+
+    @property
+    def pooled_bytes(self) -> int:
+        """Bytes held in blocks that no array refers to."""
+        with self._lock:
+            return sum(
+                self._blocks[i].nbytes for i in range(len(self._blocks)) if self._is_free(i)
+            )
+
+
+#: the pool of :func:`launch`'s outputs
+output_pool = OutputPool()
+
+
 def launch(
     rt: Runtime,
     program: Any,
@@ -437,7 +519,7 @@ def launch(
         if a.shape[:1] != (n,):
             raise ValueError(f"launch input {i} has shape {a.shape}, expected ({n}, ...)")
         ins.append(a)
-    outs = [np.empty((n, *tuple(shape)), dtype=np.dtype(dt)) for shape, dt in outputs]
+    outs = [output_pool.empty((n, *tuple(shape)), dt) for shape, dt in outputs]
     if stats is not None:
         stats.update(kernel_s=0.0, chunks=0, chunk=0)
     if n == 0:

@@ -176,3 +176,56 @@ def test_default_chunk_bounded_by_max_allocation(monkeypatch):
     assert engine.default_chunk(rt, 24) == min(2**31 - 1, rt.max_alloc // 24)
     monkeypatch.setenv("CLINTERP_CHUNK", "1000")
     assert engine.default_chunk(rt, 24) == 1000
+
+
+def _addr(a):
+    return a.__array_interface__["data"][0]
+
+
+def test_output_pool_reuses_only_unreferenced_blocks():
+    pool = engine.OutputPool(limit=1 << 30, min_bytes=1024)
+    a = pool.empty((1000, 3), np.float32)
+    first = _addr(a)
+    b = pool.empty((1000, 3), np.float32)
+    assert _addr(b) != first  # a is alive
+    view = a[::2]
+    del a
+    c = pool.empty((1000, 3), np.float32)
+    assert _addr(c) != first  # a view of it is alive
+    del view
+    d = pool.empty((1000, 3), np.float64)
+    assert _addr(d) != first  # another size
+    e = pool.empty((1000, 3), np.float32)
+    assert _addr(e) == first and e.shape == (1000, 3) and e.dtype == np.float32
+    mv = memoryview(e)
+    del e
+    assert _addr(pool.empty((1000, 3), np.float32)) != first  # the memoryview keeps it
+    del mv
+    small = pool.empty((10,), np.float64)  # below min_bytes: plain numpy
+    assert small.flags.owndata
+
+
+def test_output_pool_limit_and_release():
+    pool = engine.OutputPool(limit=30_000, min_bytes=1024)
+    arrays = [pool.empty((1000, 3), np.float32) for _ in range(5)]  # 12 kB each
+    assert pool.pooled_bytes == 0
+    del arrays
+    assert pool.pooled_bytes == 60_000
+    kept = pool.empty((2000, 3), np.float32)  # 24 kB: free blocks trimmed to 30 kB - 24 kB first
+    assert pool.pooled_bytes <= 6_000 and kept.size == 6000
+    pool.release()
+    assert pool.pooled_bytes == 0
+    off = engine.OutputPool(limit=0, min_bytes=1024)
+    assert off.empty((1000, 3), np.float32).flags.owndata
+
+
+def test_launch_results_never_share_memory_while_alive():
+    rt = engine.get_runtime()
+    prog = rt.program("engine", np.float64, {"D_IN": 3, "D_OUT": 3})
+    x = np.random.default_rng(1).standard_normal((200_000, 3))
+    args = dict(n=len(x), outputs=[((3,), np.float64)], consts=[np.eye(3), np.zeros(3)])
+    (y1,) = engine.launch(rt, prog, "affine_rows", inputs=[x], **args)
+    (y2,) = engine.launch(rt, prog, "affine_rows", inputs=[2 * x], **args)
+    assert not np.shares_memory(y1, y2)
+    np.testing.assert_array_equal(y1, x)
+    np.testing.assert_array_equal(y2, 2 * x)
