@@ -228,6 +228,20 @@ class Runtime:
         self.max_work_group = int(device.max_work_group_size)
         self._programs: dict[tuple, Any] = {}
         self._lock = threading.Lock()
+        # kernel objects hold their arguments, so each thread gets its own
+        self._kernels = threading.local()
+
+    def kernel(self, program: Any, name: str) -> Any:
+        """The kernel ``name`` of ``program``, created once per thread (pyopencl generates an
+        argument-setting invoker for every new kernel object, ~60 us)."""
+        cache = getattr(self._kernels, "d", None)
+        if cache is None:
+            cache = self._kernels.d = {}
+        key = (program.int_ptr, name)
+        hit = cache.get(key)
+        if hit is None or hit[0] is not program:  # the entry keeps its program alive
+            hit = cache[key] = (program, _cl().Kernel(program, name))
+        return hit[1]
 
     @property
     def name(self) -> str:
@@ -536,7 +550,7 @@ def launch(
         if c.nbytes == 0:
             c = np.zeros(1, dtype=c.dtype)
         const_bufs.append(cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=c))
-    kernel = cl.Kernel(program, kernel_name)
+    kernel = rt.kernel(program, kernel_name)
     events = []
     dev_in: list[Any] = []
     dev_out: list[Any] = []

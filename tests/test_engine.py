@@ -229,3 +229,17 @@ def test_launch_results_never_share_memory_while_alive():
     assert not np.shares_memory(y1, y2)
     np.testing.assert_array_equal(y1, x)
     np.testing.assert_array_equal(y2, 2 * x)
+
+
+def test_kernel_objects_are_cached_per_thread():
+    import threading
+
+    rt = engine.get_runtime()
+    prog = rt.program("engine", np.float32)
+    k1 = rt.kernel(prog, "affine_rows")
+    assert rt.kernel(prog, "affine_rows") is k1
+    other: list = []
+    th = threading.Thread(target=lambda: other.append(rt.kernel(prog, "affine_rows")))
+    th.start()
+    th.join()
+    assert other[0] is not k1
