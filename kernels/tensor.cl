@@ -73,6 +73,12 @@ typedef CAT(int, LANES) mask_t;
 #endif
 #define VLOAD CAT(vload, LANES)
 #define VSTORE CAT(vstore, LANES)
+/* PoCL 3.0 compiles vloadN/vstoreN to out-of-line calls; the user's arrays are only element-
+ * aligned, and a packed struct gives one unaligned vector access instead (see bezier.cl). */
+typedef struct __attribute__((packed)) {
+    vec_t v;
+} vec_packed_t;
+#define GLOAD(i, p) (((global const vec_packed_t *)(p))[i].v)
 #define CONVERT_FLAG CAT(convert_uchar, LANES)
 #define UNROLL _Pragma("unroll")
 /* acc = a*b for the first term (i == 0, a constant after unrolling), else acc + a*b (FMA) */
@@ -167,16 +173,16 @@ kernel void tensor_bernstein(const int n, X_ARGS, global real_t *restrict out,
         /* LANES consecutive rows (x_0..x_{N-1}) are LANES*NDIM contiguous values */
         global const real_t *xb = x + base * NDIM;
 #if NDIM == 1
-        xs[0] = VLOAD(0, xb);
+        xs[0] = GLOAD(0, xb);
 #elif NDIM == 2
-        const vec_t r0 = VLOAD(0, xb), r1 = VLOAD(1, xb);
+        const vec_t r0 = GLOAD(0, xb), r1 = GLOAD(1, xb);
         xs[0] = (vec_t)(r0.even, r1.even);
         xs[1] = (vec_t)(r0.odd, r1.odd);
 #elif NDIM == 3
-        const vec_t r0 = VLOAD(0, xb), r1 = VLOAD(1, xb), r2 = VLOAD(2, xb);
+        const vec_t r0 = GLOAD(0, xb), r1 = GLOAD(1, xb), r2 = GLOAD(2, xb);
         DEINTERLEAVE3(r0, r1, r2, xs[0], xs[1], xs[2]);
 #else
-        const vec_t r0 = VLOAD(0, xb), r1 = VLOAD(1, xb), r2 = VLOAD(2, xb), r3 = VLOAD(3, xb);
+        const vec_t r0 = GLOAD(0, xb), r1 = GLOAD(1, xb), r2 = GLOAD(2, xb), r3 = GLOAD(3, xb);
         DEINTERLEAVE4(r0, r1, r2, r3, xs[0], xs[1], xs[2], xs[3]);
 #endif
     } else {
