@@ -14,9 +14,10 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from . import engine
-from ._validate import as_real_array, check_backend, check_int, check_knots, result_dtype
+from ._validate import as_real_array, check_backend, check_int, result_dtype
 from .reference.bspline import (
     MAX_DEGREE,
+    _check_spline,
     bspline_derivative_coefficients,
     bspline_evaluate,
     farin_to_standard_knots,
@@ -43,19 +44,6 @@ def _check_extrapolate(extrapolate: Any) -> bool:
             f"extrapolate must be True or False, got {extrapolate!r} ({type(extrapolate).__name__})"
         )
     return bool(extrapolate)
-
-
-def _check_spline(t: ArrayLike, c: ArrayLike, k: Any) -> tuple[np.ndarray, np.ndarray, int]:
-    """Validate (t, c, k) of a spline; returns float64 knots, c as a real array, int k."""
-    k = check_int(k, "k", 0, MAX_DEGREE)
-    c = as_real_array(c, "c", min_ndim=1)
-    t = check_knots(t, k)
-    n = t.size - k - 1
-    if c.shape[0] != n:
-        raise ValueError(
-            f"c must have len(t) - k - 1 = {t.size} - {k} - 1 = {n} rows, got shape {c.shape}"
-        )
-    return t, c, k
 
 
 def _nonempty_range(t: np.ndarray, k: int) -> tuple[int, int] | None:
