@@ -26,7 +26,7 @@ import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -265,7 +265,7 @@ def _cmd_fit(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     model = fit_distortion(measured, truth, args.degree, basis=args.basis, margin=args.margin)
     t_fit = time.perf_counter() - t0
-    corrected = model.correct(measured, backend="numpy")
+    corrected = cast(np.ndarray, model.correct(measured, backend="numpy"))
     rb, mb, ab = _residual_stats(truth - measured)
     ra, ma, aa = _residual_stats(truth - corrected)
     st = model.stats

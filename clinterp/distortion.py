@@ -15,6 +15,7 @@ import math
 import os
 import tempfile
 import zipfile
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any
@@ -228,7 +229,7 @@ class DistortionModel:
         degree: int | tuple[int, int, int],
         box: tuple[ArrayLike, ArrayLike],
         coefficients: ArrayLike,
-        knots: tuple[ArrayLike, ArrayLike, ArrayLike] | None = None,
+        knots: Sequence[ArrayLike] | None = None,
         stats: FitStats | None = None,
     ) -> None:
         if basis not in _BASES:

@@ -287,7 +287,7 @@ def _column_range(
             threads = full >= _RANGE_THREADED
         pool = _pool() if threads else None
         workers = min(_RANGE_WORKERS, -(-rows // step)) if pool is not None else 1
-        if workers > 1:
+        if workers > 1 and pool is not None:
             bounds = np.linspace(0, rows, workers + 1).astype(int)
             parts = [pool.submit(sweep, int(b0), int(b1))
                      for b0, b1 in itertools.pairwise(bounds)]

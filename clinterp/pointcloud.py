@@ -656,8 +656,8 @@ class _PlyPassWriter(_Writer):
             self.f.write(b"".join(out))
             return
         rec = chunk.raw
-        for j, c in enumerate("xyz"):
-            rec[c] = _to_field(xyz[:, j], rec.dtype[c], "coordinates")
+        for j, name in enumerate("xyz"):
+            rec[name] = _to_field(xyz[:, j], rec.dtype[name], "coordinates")
         self.f.write(rec.tobytes())
 
     def close(self) -> None:

@@ -77,14 +77,14 @@ def _local_basis(t: np.ndarray, k: int, x: np.ndarray, i: np.ndarray, nu: int) -
     for p in range(p0 + 1, k + 1):
         nb = np.zeros((m, k + 1))
         for r in range(p + 1):
-            j = i - p + r  # new index
+            jv = i - p + r  # new index (one per point)
             acc = np.zeros(m)
             if r - 1 >= 0:  # N_{j, p-1} is entry r-1 of previous level
-                den = t[j + p] - t[j]
+                den = t[jv + p] - t[jv]
                 with np.errstate(divide="ignore", invalid="ignore"):
                     acc += np.where(den > 0, b[:, r - 1] / np.where(den > 0, den, 1), 0.0)
             if r <= p - 1:  # N_{j+1, p-1} is entry r
-                den = t[j + p + 1] - t[j + 1]
+                den = t[jv + p + 1] - t[jv + 1]
                 with np.errstate(divide="ignore", invalid="ignore"):
                     acc -= np.where(den > 0, b[:, r] / np.where(den > 0, den, 1), 0.0)
             nb[:, r] = p * acc

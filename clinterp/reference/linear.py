@@ -18,7 +18,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, DTypeLike
 
 from .._validate import as_real_array, check_outside, result_dtype
 from ..errors import OutsideDomainError
@@ -199,7 +199,7 @@ def nlinear_interpolate(lams: ArrayLike, corners: ArrayLike) -> np.ndarray:
 
 
 def check_grid(
-    axes: Sequence[ArrayLike], values: ArrayLike, dtype: np.dtype | None = None
+    axes: Sequence[ArrayLike], values: ArrayLike, dtype: DTypeLike | None = None
 ) -> tuple[list[np.ndarray], np.ndarray]:
     """Validate a rectilinear grid and convert it to ``dtype``.
 

@@ -118,7 +118,7 @@ def outside_mask(x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """
     lo_ = lo.astype(x.dtype)
     hi_ = hi.astype(x.dtype)
-    return ((x < lo_) | (x > hi_)).any(axis=-1)
+    return np.asarray(((x < lo_) | (x > hi_)).any(axis=-1))
 
 
 def raise_if_outside(x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> None:
