@@ -38,10 +38,11 @@ _EXPORTS: dict[str, str] = {
     "FitStats": "distortion",
     "load_model": "distortion",
     # point-cloud files
-    "open_cloud": "pointcloud",
-    "read_points": "pointcloud",
-    "write_points": "pointcloud",
-    "correct_file": "pointcloud",
+    "open_cloud": "io",
+    "read_points": "io",
+    "write_points": "io",
+    "correct_file": "io",
+    "correct_files": "io",
     # engine
     "devices": "engine",
     "DeviceInfo": "engine",
@@ -75,7 +76,7 @@ if TYPE_CHECKING:  # pragma: no cover
     )
     from .fitting import PowerPolynomial, fit_polynomial_1d, fit_tensor, fit_tensor_grid
     from .grid import GridInterpolator
-    from .pointcloud import correct_file, open_cloud, read_points, write_points
+    from .io import correct_file, correct_files, open_cloud, read_points, write_points
     from .tensor import TensorBernstein, TensorBSpline
 
 

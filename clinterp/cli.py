@@ -5,14 +5,16 @@
     clinterp fit MEASURED TRUTH -o MODEL [--degree 5] [--basis bernstein|bspline] [--margin M]
                  [--folds 5] [--plot FILE.png]
     clinterp correct -m MODEL INPUT [OUTPUT] [--chunk N] [--device D] [--outside MODE]
-                 [--in-place]
+                 [--in-place] [--new-offset] [--serial]
+    clinterp correct -m MODEL INPUT... -O DIR [-j N] [...]
     clinterp devices
     clinterp demo [--points 10000000] [--degree 5] [--device D]
     clinterp bench [ARGS ...]
 
 Exit status 0 on success; on a user error (bad file, bad argument, missing optional package,
 no OpenCL device) one line ``clinterp <command>: error: ...`` on stderr and status 1 (argparse
-usage errors: 2; interrupted: 130). ``CLINTERP_DEBUG=1`` shows the traceback instead.
+usage errors: 2; interrupted by SIGINT: 130, by SIGTERM: 143, in both cases with no output or
+temporary file left). ``CLINTERP_DEBUG=1`` shows the traceback instead.
 """
 
 from __future__ import annotations
@@ -22,7 +24,9 @@ import importlib
 import importlib.util
 import math
 import os
+import signal
 import sys
+import threading
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -41,6 +45,14 @@ OVERFIT_RATIO = 1.5
 
 class UserError(Exception):
     """A problem with the user's input, reported as one line without a traceback."""
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where the program is so that temporary files are removed."""
+
+
+def _on_sigterm(signum: int, frame: Any) -> None:
+    raise Terminated()
 
 
 # ---------------------------------------------------------------------------------- helpers
@@ -348,30 +360,75 @@ def _resolve_device(spec: str | None) -> Any:
 
 def _cmd_correct(args: argparse.Namespace) -> int:
     from .distortion import load_model
-    from .pointcloud import correct_file, open_cloud
+    from .io import check_output, correct_file, open_cloud
 
-    output = args.output
-    if output is None:
-        if not args.in_place:
-            raise UserError("OUTPUT is required (or pass --in-place to replace INPUT)")
-        output = args.input
+    files = list(args.files)
+    many = args.output_dir is not None or len(files) > 2 or (args.in_place and len(files) > 1)
+    if not many:
+        src = files[0]
+        output = files[1] if len(files) == 2 else None
+        if output is None:
+            if not args.in_place:
+                raise UserError("OUTPUT is required (or pass --in-place to replace INPUT, or "
+                                "-O DIR for a folder)")
+            output = src
+        check_output(output, "output")  # e.g. .copc.laz: refused before the model loads
     device = _resolve_device(args.device)
     model = load_model(args.model)
-    with open_cloud(args.input, name="input") as reader:
+    options = dict(chunk=args.chunk, outside=args.outside, device=device,
+                   in_place=args.in_place, new_offset=args.new_offset,
+                   pipeline=not args.serial)
+    if many:
+        return _correct_many(args, model, files, options)
+    with open_cloud(src, name="input") as reader:
         dtype = reader.dtype
     # build the kernel before the clock starts, so the throughput is the steady state
     centre = (model.box[0] + model.box[1]) / 2
     model.correct(centre[None, :].astype(dtype), device=device)
-    res = correct_file(model, args.input, output, chunk=args.chunk, outside=args.outside,
-                       device=device, in_place=args.in_place)
+    res = correct_file(model, src, output, **options)
     n = res.n_points
     pct = 100.0 * res.n_outside / n if n else 0.0
-    print(f"corrected {n:,} points: {args.input} -> {output}")
+    print(f"corrected {n:,} points: {src} -> {output}")
     print(f"outside the model's box: {res.n_outside:,} ({pct:.2f} %), outside={args.outside}")
+    if res.offsets_changed:
+        print("the corrected coordinates did not fit the input's offset: the output has a new "
+              "one (--new-offset)")
     corr = n / res.correct_seconds if res.correct_seconds > 0 else math.nan
+    mb = (res.bytes_in + res.bytes_out) / 2 / 1e6
     print(f"time {res.seconds:.2f} s in {res.chunks} chunk(s): {res.points_per_second / 1e6:.3g} "
-          f"Mpoints/s end to end (reading, correcting, writing), correction alone "
-          f"{corr / 1e6:.3g} Mpoints/s")
+          f"Mpoints/s end to end ({mb / res.seconds if res.seconds else math.nan:.0f} MB/s: "
+          f"reading, correcting, writing), correction alone {corr / 1e6:.3g} Mpoints/s")
+    return 0
+
+
+def _correct_many(args: argparse.Namespace, model: Any, files: list[str],
+                  options: dict[str, Any]) -> int:
+    from .io import correct_files
+
+    if args.output_dir is None and not args.in_place:
+        raise UserError(f"{len(files)} files given: name the output folder with -O DIR (or "
+                        "pass --in-place)")
+    t0 = time.perf_counter()
+
+    def summary(o: Any) -> None:
+        if o.ok:
+            r = o.result
+            print(f"ok      {o.input} -> {o.output}: {r.n_points:,} points, "
+                  f"{r.n_outside:,} outside, {r.seconds:.2f} s "
+                  f"({r.points_per_second / 1e6:.3g} Mpoints/s)", flush=True)
+        else:
+            print(f"FAILED  {o.input}: {o.error}", flush=True)
+
+    outs = correct_files(model, files, args.output_dir, outputs=None if args.output_dir
+                         else files, jobs=args.jobs, on_done=summary, **options)
+    failed = [o for o in outs if not o.ok]
+    n = sum(o.result.n_points for o in outs if o.ok)
+    dt = time.perf_counter() - t0
+    print(f"{len(outs) - len(failed)} of {len(outs)} files corrected, {n:,} points in "
+          f"{dt:.2f} s ({n / dt / 1e6 if dt else math.nan:.3g} Mpoints/s)")
+    if failed:
+        names = ", ".join(str(o.input) for o in failed)
+        raise UserError(f"{len(failed)} of {len(outs)} files failed: {names}")
     return 0
 
 
@@ -551,15 +608,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_fit)
 
     p = sub.add_parser(
-        "correct", help="correct a point-cloud file with a model",
+        "correct", help="correct point-cloud files with a model",
         description="Correct every point of INPUT with MODEL and write OUTPUT (format from its "
-        "extension; same format keeps every other attribute). Streams in chunks; OUTPUT is "
-        "written to a temporary file and renamed at the end.",
+        "extension; the same format keeps every other byte). Streams in chunks, reading, "
+        "correcting and writing at once; OUTPUT is written to a temporary file and renamed at "
+        "the end. With -O DIR, corrects each of several files into DIR, -j at once; the exit "
+        "status is 1 and the message names the files that failed while the others complete.",
     )
     p.add_argument("-m", "--model", required=True, metavar="MODEL", help="model from `fit`")
-    p.add_argument("input", metavar="INPUT", help="point-cloud file to correct")
-    p.add_argument("output", metavar="OUTPUT", nargs="?",
-                   help="corrected file (may be omitted with --in-place)")
+    p.add_argument("files", metavar="FILE", nargs="+",
+                   help="INPUT [OUTPUT], or several INPUTs with -O DIR")
+    p.add_argument("-O", "--output-dir", metavar="DIR",
+                   help="correct every FILE into DIR (same names; made when missing)")
+    p.add_argument("-j", "--jobs", type=_positive_int, default=None,
+                   help="with several files: worker processes (default: the number of cores)")
     p.add_argument("--chunk", type=_positive_int, default=1 << 20,
                    help="points per chunk; bounds the memory (default 1048576)")
     p.add_argument("--device", metavar="D",
@@ -569,6 +631,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="points outside the model's box (default extrapolate)")
     p.add_argument("--in-place", action="store_true",
                    help="allow OUTPUT to be INPUT (replaced atomically)")
+    p.add_argument("--new-offset", action="store_true",
+                   help="LAS/LAZ: when corrected coordinates do not fit the file's int32 "
+                   "scale/offset, give the output a new offset instead of failing")
+    p.add_argument("--serial", action="store_true",
+                   help="read, correct and write one after the other (no pipeline threads; "
+                   "the same output)")
     p.set_defaults(func=_cmd_correct)
 
     p = sub.add_parser("devices", help="list the OpenCL devices",
@@ -618,6 +686,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         Exit status.
     """
     argv = list(sys.argv[1:] if argv is None else argv)
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, _on_sigterm)  # clean up like an interrupt
     parser = build_parser()
     command = argv[0] if argv else ""
     try:
@@ -640,6 +710,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _cmd_bench(rest)
         args = parser.parse_args(argv)
         return int(args.func(args))
+    except Terminated:
+        print(f"clinterp {command}: terminated", file=sys.stderr)
+        return 143
     except KeyboardInterrupt:
         print(f"clinterp {command}: interrupted", file=sys.stderr)
         return 130

@@ -10,6 +10,7 @@ saved with the coefficients in a versioned, pickle-free model file (:meth:`Disto
 from __future__ import annotations
 
 import hashlib
+import io
 import json
 import math
 import os
@@ -381,16 +382,26 @@ class DistortionModel:
         ``coefficients``. The name is used as given (no extension is appended).
         """
         path = Path(path)
-        header = json.dumps(self.header(), allow_nan=True)
+        data = self.to_bytes()
         fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".npz", dir=path.parent or ".")
         try:
             with os.fdopen(fd, "wb") as fh:
-                np.savez(fh, header=np.array(header), coefficients=self.coefficients)
+                fh.write(data)
             os.replace(tmp, path)
         except BaseException:
             if os.path.exists(tmp):
                 os.unlink(tmp)
             raise
+
+    def to_bytes(self) -> bytes:
+        """The bytes :meth:`save` writes (what a worker process receives; no pickle).
+
+        :func:`load_model` reads them back (pass the ``bytes``).
+        """
+        header = json.dumps(self.header(), allow_nan=True)
+        buf = io.BytesIO()
+        np.savez(buf, header=np.array(header), coefficients=self.coefficients)
+        return buf.getvalue()
 
     def __repr__(self) -> str:
         lo, hi = self.box
@@ -551,13 +562,13 @@ def _n_knots3(n_knots: Any) -> tuple[int, int, int]:
 # --------------------------------------------------------------------------------------------
 
 
-def load_model(path: str | os.PathLike[str]) -> DistortionModel:
+def load_model(path: str | os.PathLike[str] | bytes) -> DistortionModel:
     """Read a model written by :meth:`DistortionModel.save`, validating everything.
 
     Parameters
     ----------
-    path : str or path-like
-        The model file.
+    path : str, path-like or bytes
+        The model file, or its contents (:meth:`DistortionModel.to_bytes`).
 
     Returns
     -------
@@ -572,15 +583,21 @@ def load_model(path: str | os.PathLike[str]) -> DistortionModel:
     FileNotFoundError
         The file does not exist.
     """
-    path = Path(path)
-    if not path.exists():
-        raise FileNotFoundError(f"model file {path} does not exist")
+    source: Any
+    if isinstance(path, (bytes, bytearray, memoryview)):
+        source = io.BytesIO(bytes(path))
+        path = Path("<model bytes>")
+    else:
+        path = Path(path)
+        if not path.exists():
+            raise FileNotFoundError(f"model file {path} does not exist")
+        source = path
 
     def fail(reason: str) -> ModelFileError:
         return ModelFileError(path, reason)
 
     try:
-        archive = np.load(path, allow_pickle=False)
+        archive = np.load(source, allow_pickle=False)
     except ValueError as exc:
         if "pickle" in str(exc):
             raise fail("not a clinterp model: not an npz archive (foreign or text file)") from None

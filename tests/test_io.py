@@ -1,4 +1,4 @@
-"""Point-cloud readers/writers and streaming correction (clinterp.pointcloud).
+"""Point-cloud readers/writers and streaming correction (clinterp.io).
 
 Oracles: the files are made and read back with the format libraries themselves (plyfile, laspy,
 numpy.save/np.load, plain text), and corrected coordinates are compared with
@@ -23,7 +23,7 @@ from conftest import size
 from plyfile import PlyData, PlyElement
 
 import clinterp
-from clinterp import pointcloud as pc
+from clinterp import io as pc
 from clinterp.errors import OutsideDomainError
 
 RNG = np.random.default_rng(20261212)
@@ -550,7 +550,7 @@ def test_write_points_validation(tmp_path: Path) -> None:
 _RSS_SCRIPT = textwrap.dedent(
     """
     import sys, numpy as np, clinterp
-    from clinterp import pointcloud as pc
+    from clinterp import io as pc
 
     def status(key):  # this program's own figures (a fresh mm since exec), in KiB
         with open("/proc/self/status") as f:
@@ -598,10 +598,11 @@ def test_bounded_memory_on_large_npy(tmp_path: Path) -> None:
           f"before streaming; RUSAGE_CHILDREN {children_mib:.0f} MiB incl. the parent at fork), "
           f"{float(secs):.1f} s, {float(rate) / 1e6:.2f} Mpoints/s")
     assert children_mib >= peak_mib * 0.99
-    # the documented bound: what was resident + 192 bytes per chunk point (+ 32 MiB slack)
-    bound_mib = max(hwm0_mib, now_mib + 192 * chunk / 2**20 + 32)
+    # the documented bound (clinterp.io.pipeline): what was resident + 5 chunks in flight of
+    # about 130 bytes per point (+ 32 MiB slack), and far below the file's size
+    bound_mib = max(hwm0_mib, now_mib + 5 * 130 * chunk / 2**20 + 32)
     assert peak_mib < bound_mib, f"peak RSS {peak_mib:.0f} MiB > bound {bound_mib:.0f} MiB"
-    assert peak_mib < size_mib / 3
+    assert peak_mib - now_mib < size_mib / 4
     got = np.load(tmp_path / "out.npy", mmap_mode="r")
     assert got.shape == (n, 3)
     assert np.isfinite(got[-1000:]).all()

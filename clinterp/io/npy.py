@@ -1,0 +1,92 @@
+"""``.npy``: an ``(N, 3)`` float32 or float64 array, through memory maps in and out.
+
+Each chunk is a fresh read-only map of just its window of the input, handed to the model as it
+is (C-contiguous, so the kernel reads the mapped pages directly; no copy), and dropped after use
+so its pages leave the resident set. The output is written with ``write()`` from the corrected
+array into the page cache, in order, behind a standard version-1.0 header. float32 stays
+float32. A Fortran-ordered input is read through one map of the whole array and copied to C
+order one chunk at a time.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any, BinaryIO
+
+import numpy as np
+
+from ._base import DEFAULT_FILE_CHUNK, Chunk, CloudReader, Writer
+
+__all__ = ["NpyReader", "NpyWriter"]
+
+
+class NpyReader(CloudReader):
+    """Reader of ``.npy`` files (see the module notes)."""
+
+    format = "npy"
+
+    def __init__(self, path: Path) -> None:
+        super().__init__(path)
+        try:
+            arr = np.load(path, mmap_mode="r", allow_pickle=False)
+        except ValueError as exc:
+            raise ValueError(f"{path}: not a readable .npy array ({exc})") from None
+        if not isinstance(arr, np.ndarray):
+            raise ValueError(f"{path}: expected one .npy array, got {type(arr).__name__}")
+        if arr.ndim != 2 or arr.shape[1] != 3:
+            raise ValueError(
+                f"{path}: expected an (N, 3) array of x y z, got shape {arr.shape}"
+            )
+        if arr.dtype not in (np.float32, np.float64):
+            raise ValueError(
+                f"{path}: expected float32 or float64 coordinates, got dtype {arr.dtype}"
+            )
+        self.dtype = arr.dtype
+        self._n = int(arr.shape[0])
+        self._fortran = bool(arr.flags.f_contiguous and not arr.flags.c_contiguous)
+        self._offset = int(arr.offset) if isinstance(arr, np.memmap) else 0
+        self._arr = arr if (self._fortran or not isinstance(arr, np.memmap)) else None
+        del arr
+
+    @property
+    def n(self) -> int:
+        return self._n
+
+    def chunks(self, size: int = DEFAULT_FILE_CHUNK) -> Iterator[Chunk]:
+        row = 3 * self.dtype.itemsize
+        for start in range(0, self._n, size):
+            m = min(size, self._n - start)
+            if self._arr is not None:
+                xyz = np.ascontiguousarray(self._arr[start : start + m])
+            else:
+                # a fresh map of just this window: its pages leave the RSS when it is dropped
+                xyz = np.memmap(
+                    self.path, dtype=self.dtype, mode="r",
+                    offset=self._offset + start * row, shape=(m, 3),
+                )
+            yield Chunk(start, xyz)
+
+    def passthrough_writer(self, path: Path, target: Path, **options: Any) -> Writer:
+        return NpyWriter(path, self._n, self.dtype)
+
+
+class NpyWriter(Writer):
+    """A C-ordered ``(n, 3)`` array of ``dtype``, written in order."""
+
+    def __init__(self, path: Path, n: int, dtype: np.dtype) -> None:
+        self.companions = []
+        self.dtype = np.dtype(dtype)
+        self.f: BinaryIO = open(path, "wb")
+        np.lib.format.write_array_header_1_0(
+            self.f,
+            {"descr": np.lib.format.dtype_to_descr(self.dtype), "fortran_order": False,
+             "shape": (int(n), 3)},
+        )
+
+    def write(self, chunk: Chunk, xyz: np.ndarray) -> None:
+        a = np.ascontiguousarray(xyz, dtype=self.dtype)
+        self.f.write(memoryview(a).cast("B"))
+
+    def close(self) -> None:
+        self.f.close()
