@@ -422,7 +422,7 @@ def _correct_many(args: argparse.Namespace, model: Any, files: list[str],
     outs = correct_files(model, files, args.output_dir, outputs=None if args.output_dir
                          else files, jobs=args.jobs, on_done=summary, **options)
     failed = [o for o in outs if not o.ok]
-    n = sum(o.result.n_points for o in outs if o.ok)
+    n = sum(o.result.n_points for o in outs if o.result is not None)
     dt = time.perf_counter() - t0
     print(f"{len(outs) - len(failed)} of {len(outs)} files corrected, {n:,} points in "
           f"{dt:.2f} s ({n / dt / 1e6 if dt else math.nan:.3g} Mpoints/s)")

@@ -198,17 +198,7 @@ def parse_layout(path: Path) -> LasLayout:
             f.seek(laz[0].data_start)
             layout.laszip = f.read(laz[0].size - 54)
         layout.copc = any(v.key == _COPC_INFO for v in vlrs)
-        # where the point region ends: the first of what the header says comes after it
-        after = [size]
-        if minor >= 3 and wf and not layout.external_waveform and wf >= opd:
-            after.append(int(wf))
-        if minor >= 4 and nevlr:
-            if not opd <= evlr_start <= size:
-                raise _fail(path, f"first EVLR at {evlr_start}, outside [{opd}, {size}]")
-            after.append(int(evlr_start))
-        if compressed:
-            layout.points_end = min(after)
-        else:
+        if not compressed:
             layout.points_end = opd + layout.n_points * rlen
             if layout.points_end > size:
                 have = (size - opd) // rlen
@@ -216,6 +206,20 @@ def parse_layout(path: Path) -> LasLayout:
                     f"{path}: truncated LAS file: {size} bytes hold {have} of the "
                     f"{layout.n_points} point records the header announces"
                 )
+        if minor >= 4 and nevlr:
+            if evlr_start > size:
+                raise ValueError(f"{path}: truncated LAS file: {size} bytes, the header puts "
+                                 f"its first EVLR at byte {evlr_start}")
+            if evlr_start < opd:
+                raise _fail(path, f"first EVLR at {evlr_start}, before the point data at {opd}")
+        if compressed:
+            # the compressed stream ends where the first thing the header places after it starts
+            after = [size]
+            if minor >= 3 and wf and not layout.external_waveform and wf >= opd:
+                after.append(int(wf))
+            if minor >= 4 and nevlr:
+                after.append(int(evlr_start))
+            layout.points_end = min(after)
         pos = int(evlr_start)
         for i in range(nevlr if minor >= 4 else 0):
             f.seek(pos)
@@ -278,7 +282,7 @@ class LasReader(CloudReader):
             for start in range(0, lay.n_points, size):
                 m = min(size, lay.n_points - start)
                 buf = np.empty(m * L, np.uint8)
-                got = f.readinto(memoryview(buf))
+                got = f.readinto(buf.data)
                 if got != buf.nbytes:
                     raise ValueError(f"{self.path}: truncated LAS file: point records end "
                                      f"after {start + (got or 0) // L} of {lay.n_points}")
@@ -333,7 +337,7 @@ class LasReader(CloudReader):
                 m = sum(group)
                 buf = np.empty(m * L, np.uint8)
                 try:
-                    dec.decompress_many(memoryview(buf))
+                    dec.decompress_many(buf.data)
                 except Exception as exc:
                     raise ValueError(f"{self.path}: corrupted or truncated LAZ data in the "
                                      f"points {start}..{start + m - 1}: {exc}") from None
@@ -490,7 +494,7 @@ class LasPassWriter(Writer):
         self.lo = np.minimum(self.lo, lo)
         self.hi = np.maximum(self.hi, hi)
         if self.compressor is None:
-            self.f.write(memoryview(raw.records))
+            self.f.write(raw.records.data)
         elif self.variable:
             assert raw.laz_chunks is not None, "variable-sized LAZ chunks need their counts"
             parts, pos = [], 0

@@ -86,7 +86,7 @@ class NpyWriter(Writer):
 
     def write(self, chunk: Chunk, xyz: np.ndarray) -> None:
         a = np.ascontiguousarray(xyz, dtype=self.dtype)
-        self.f.write(memoryview(a).cast("B"))
+        self.f.write(a.data)
 
     def close(self) -> None:
         self.f.close()

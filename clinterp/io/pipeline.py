@@ -505,8 +505,9 @@ def _same_path(src: Path, out: Path) -> bool:
 def _output_scales(src: Path, src_fmt: str) -> np.ndarray | None:
     if src_fmt != "las":
         return None
-    with LasReader(src) as r:
-        return np.array(r.scales)
+    reader = LasReader(src)
+    reader.close()
+    return np.array(reader.scales)
 
 
 def _corrected_bounds(model: Any, src: Path, src_fmt: str, chunk: int, outside: str,
