@@ -118,9 +118,19 @@ class Chunk:
     """
 
     start: int
-    xyz: np.ndarray
+    xyz: Any  # ndarray; None until decoded() for a chunk from raw_chunks()
     raw: Any = None
     lines: np.ndarray | None = None
+    #: computes ``xyz`` from ``raw`` when the reader left that to the consumer (the pipeline
+    #: does it in the correcting thread; see :meth:`CloudReader.raw_chunks`)
+    decode: Any = None
+
+    def decoded(self) -> Chunk:
+        """This chunk with ``xyz`` computed."""
+        if self.xyz is None:
+            self.xyz = self.decode()
+            self.decode = None
+        return self
 
     def where(self, i: int) -> str:
         """Human description of the chunk's ``i``-th point (``row 12`` / ``row 12, line 14``)."""
@@ -158,7 +168,13 @@ class CloudReader:
 
     def chunks(self, size: int = DEFAULT_FILE_CHUNK) -> Iterator[Chunk]:
         """Yield the points in chunks of at most ``size``, in file order."""
-        raise NotImplementedError
+        return (c.decoded() for c in self.raw_chunks(size))
+
+    def raw_chunks(self, size: int = DEFAULT_FILE_CHUNK) -> Iterator[Chunk]:
+        """Like :meth:`chunks`, but a chunk's ``xyz`` may be left to :meth:`Chunk.decoded`: the
+        file reading (I/O, run in the pipeline's reader thread) apart from the conversion to
+        coordinates (CPU work, run beside the kernel's in the correcting thread)."""
+        return self.chunks(size)
 
     def passthrough_writer(self, path: Path, target: Path, **options: Any) -> Writer:
         """A writer of this reader's format into ``path`` (to be renamed to ``target``) that
@@ -188,6 +204,16 @@ class Writer:
     companions: list[tuple[Path, Path]]
 
     def write(self, chunk: Chunk, xyz: np.ndarray) -> None:
+        """Write the corrected coordinates of ``chunk`` (the next in file order)."""
+        self.write_encoded(self.encode(chunk, xyz))
+
+    def encode(self, chunk: Chunk, xyz: np.ndarray) -> Any:
+        """The CPU part of :meth:`write` (conversion to the stored form), run in the correcting
+        thread; its result goes to :meth:`write_encoded` (in the writer thread)."""
+        return (chunk, xyz)
+
+    def write_encoded(self, item: Any) -> None:
+        """The I/O part of :meth:`write`."""
         raise NotImplementedError
 
     def close(self) -> None:

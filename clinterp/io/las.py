@@ -41,6 +41,7 @@ import copy
 import struct
 from collections.abc import Iterator
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Any, BinaryIO
 
@@ -269,7 +270,7 @@ class LasReader(CloudReader):
     def n(self) -> int:
         return self.layout.n_points
 
-    def chunks(self, size: int = DEFAULT_FILE_CHUNK) -> Iterator[Chunk]:
+    def raw_chunks(self, size: int = DEFAULT_FILE_CHUNK) -> Iterator[Chunk]:
         lay = self.layout
         if lay.n_points == 0:
             return
@@ -286,11 +287,16 @@ class LasReader(CloudReader):
                 if got != buf.nbytes:
                     raise ValueError(f"{self.path}: truncated LAS file: point records end "
                                      f"after {start + (got or 0) // L} of {lay.n_points}")
-                yield Chunk(start, self._decode(buf), LasRaw(buf))
+                yield Chunk(start, None, LasRaw(buf), decode=partial(self._decode, buf))
 
     def _decode(self, buf: np.ndarray) -> np.ndarray:
         ints = _xyz_view(buf, self.layout.record_length)
-        return ints * self.scales + self.offsets
+        xyz = np.empty(ints.shape)
+        for j in range(3):  # column by column: 2.5x faster than broadcasting over (m, 3)
+            col = xyz[:, j]
+            np.multiply(ints[:, j], self.scales[j], out=col)
+            col += self.offsets[j]
+        return xyz
 
     def laz_chunk_counts(self, f: BinaryIO) -> list[int]:
         """Points in each compressed chunk (from the chunk table for variable-sized chunks)."""
@@ -341,7 +347,7 @@ class LasReader(CloudReader):
                 except Exception as exc:
                     raise ValueError(f"{self.path}: corrupted or truncated LAZ data in the "
                                      f"points {start}..{start + m - 1}: {exc}") from None
-                yield Chunk(start, self._decode(buf), LasRaw(buf, group))
+                yield Chunk(start, None, LasRaw(buf, group), decode=partial(self._decode, buf))
                 start += m
 
     def passthrough_writer(self, path: Path, target: Path, **options: Any) -> Writer:
@@ -377,10 +383,19 @@ def choose_offsets(lo: np.ndarray, hi: np.ndarray, scales: np.ndarray | None,
 
 def _encode(xyz: np.ndarray, ints: np.ndarray, scales: np.ndarray, offsets: np.ndarray,
             target: Path) -> tuple[np.ndarray, np.ndarray]:
-    """Round corrected coordinates into the int32 fields ``ints``; their min and max."""
-    r = np.rint((np.asarray(xyz, np.float64) - offsets) / scales)
-    lo, hi = r.min(axis=0), r.max(axis=0)
+    """Round corrected coordinates into the int32 fields ``ints``; their min and max.
+
+    ``rint((x - offset) / scale)``, as laspy computes it, column by column (contiguous
+    temporaries: about 3x faster than broadcasting over ``(m, 3)``).
+    """
+    xyz = np.asarray(xyz, np.float64)
+    lo, hi = np.empty(3), np.empty(3)
+    t = np.empty(len(xyz))
     for j in range(3):
+        np.subtract(xyz[:, j], offsets[j], out=t)
+        t /= scales[j]
+        np.rint(t, out=t)
+        lo[j], hi[j] = (t.min(), t.max()) if len(t) else (0.0, -1.0)
         if not (-(2**31) <= lo[j] and hi[j] <= 2**31 - 1):
             c = "xyz"[j]
             if np.isnan(lo[j]) or np.isnan(hi[j]):
@@ -398,7 +413,7 @@ def _encode(xyz: np.ndarray, ints: np.ndarray, scales: np.ndarray, offsets: np.n
                 "(--new-offset) to give the output a new offset",
                 axis=j, lo=float(vals[0]), hi=float(vals[1]),
             )
-    np.copyto(ints, r, casting="unsafe")
+        np.copyto(ints[:, j], t, casting="unsafe")
     return lo, hi
 
 
@@ -486,13 +501,16 @@ class LasPassWriter(Writer):
                     with open(wdp, "rb") as fi, open(tmp, "wb") as fo:
                         copy_range(fi, fo, 0, None)
 
-    def write(self, chunk: Chunk, xyz: np.ndarray) -> None:
+    def encode(self, chunk: Chunk, xyz: np.ndarray) -> LasRaw:
         raw: LasRaw = chunk.raw
-        L = self.src.record_length
-        lo, hi = _encode(xyz, _xyz_view(raw.records, L), self.scales, self.offsets,
-                         self.target)
+        lo, hi = _encode(xyz, _xyz_view(raw.records, self.src.record_length), self.scales,
+                         self.offsets, self.target)
         self.lo = np.minimum(self.lo, lo)
         self.hi = np.maximum(self.hi, hi)
+        return raw
+
+    def write_encoded(self, raw: LasRaw) -> None:
+        L = self.src.record_length
         if self.compressor is None:
             self.f.write(raw.records.data)
         elif self.variable:
@@ -582,9 +600,9 @@ class LasWriter(Writer):
         hdr.scales = np.full(3, NEW_LAS_SCALE)
         return copy.deepcopy(hdr)
 
-    def write(self, chunk: Chunk, xyz: np.ndarray) -> None:
+    def write_encoded(self, item: tuple[Chunk, np.ndarray]) -> None:
         laspy = optional("laspy")
-        xyz = np.asarray(xyz, dtype=np.float64)
+        xyz = np.asarray(item[1], dtype=np.float64)
         if self.w is None:
             self._open(self._header(xyz))
         pts = laspy.ScaleAwarePointRecord.zeros(len(xyz), header=self.w.header)

@@ -84,7 +84,8 @@ class NpyWriter(Writer):
              "shape": (int(n), 3)},
         )
 
-    def write(self, chunk: Chunk, xyz: np.ndarray) -> None:
+    def write_encoded(self, item: tuple[Chunk, np.ndarray]) -> None:
+        _, xyz = item
         a = np.ascontiguousarray(xyz, dtype=self.dtype)
         self.f.write(a.data)
 

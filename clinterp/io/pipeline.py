@@ -352,13 +352,14 @@ class _WriterThread:
                     continue
                 if isinstance(item, _End):
                     return
-                self.writer.write(*item)
+                self.writer.write_encoded(item)
         except BaseException as exc:
             self.error = exc
             self.stop.set()
 
     def write(self, chunk: Chunk, xyz: np.ndarray) -> None:
-        if self.error is not None or not _put(self.q, (chunk, xyz), self.stop):
+        item = self.writer.encode(chunk, xyz)  # CPU work here, the I/O in the thread
+        if self.error is not None or not _put(self.q, item, self.stop):
             self._raise()
 
     def finish(self) -> None:
@@ -412,7 +413,7 @@ def correct_file(
     backend: str = "opencl",
     in_place: bool = False,
     progress: bool | Callable[[int], None] | None = None,
-    pipeline: bool = True,
+    pipeline: bool | None = None,
     parallel: bool = True,
     new_offset: bool = False,
 ) -> CorrectionResult:
@@ -442,9 +443,12 @@ def correct_file(
     progress : bool or callable, optional
         ``True`` shows a tqdm progress bar (default: only when stderr is a terminal); a callable
         is called with the number of points of each chunk written.
-    pipeline : bool
-        Read, correct and write in three overlapping threads (default); ``False`` runs them one
-        after the other in this thread (the same output, byte for byte).
+    pipeline : bool, optional
+        ``True``: read, correct and write in three overlapping threads; ``False``: one after
+        the other in this thread (the same output, byte for byte). Default: overlap when the
+        model runs on a GPU, whose kernels leave the host's cores to the reader and writer;
+        on a CPU device the kernel already uses every core, and overlapping it with the file
+        work measured 1.4-2x slower on 2 cores (``bench/NOTES.md``).
     parallel : bool
         LAZ: decompress and compress on every core (lazrs's parallel codec); ``False`` uses one
         core per direction. The output is the same either way.
@@ -479,6 +483,8 @@ def correct_file(
             f"output {str(out)!r}: outside='nan' cannot be stored in LAS/LAZ integer "
             "coordinates; use 'extrapolate', 'clamp' or 'raise', or write .npy/.ply/text"
         )
+    if pipeline is None:
+        pipeline = _device_is_gpu(device) if backend == "opencl" else False
     t0 = time.perf_counter()
     options: dict[str, Any] = {"parallel": bool(parallel)}
     try:
@@ -494,6 +500,16 @@ def correct_file(
         res.offsets_changed = True
     res.seconds = time.perf_counter() - t0
     return res
+
+
+def _device_is_gpu(device: Any) -> bool:
+    from ..engine import get_runtime
+
+    try:
+        rt = get_runtime(device)
+    except Exception:  # no OpenCL: the model's own call will say so
+        return False
+    return not rt.is_cpu
 
 
 def _same_path(src: Path, out: Path) -> bool:
@@ -553,7 +569,7 @@ def _run(model: Any, src: Path, src_fmt: str, out: Path, out_fmt: str, same: boo
             tqdm = optional("tqdm").tqdm
             total = reader.n if src_fmt != "text" else None
             bar = tqdm(total=total, unit="pt", unit_scale=True, desc=src.name, file=sys.stderr)
-        chunks: Iterator[Chunk] = reader.chunks(int(chunk))
+        chunks: Iterator[Chunk] = reader.raw_chunks(int(chunk))
         sink: _WriterThread | _SerialWriter
         if pipeline:
             bg = _Background(chunks, stop, "clinterp-reader")
@@ -564,7 +580,8 @@ def _run(model: Any, src: Path, src_fmt: str, out: Path, out_fmt: str, same: boo
         else:
             sink = _SerialWriter(writer)
         for c in chunks:
-            _check_chunk_finite(reader, c, chunks)
+            c.decoded()
+            _check_chunk_finite(reader, c, (x.decoded() for x in chunks))
             t1 = time.perf_counter()
             try:
                 corrected, k = model.correct(

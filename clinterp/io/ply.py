@@ -190,7 +190,8 @@ class PlyPassWriter(Writer):
             else:
                 copy_range(fin, self.f, 0, src._vertex_offset)
 
-    def write(self, chunk: Chunk, xyz: np.ndarray) -> None:
+    def write_encoded(self, item: tuple[Chunk, np.ndarray]) -> None:
+        chunk, xyz = item
         if self.src.text:
             fmt = float_formatter(self.src.dtype)
             out = []
@@ -242,7 +243,8 @@ class PlyWriter(Writer):
             ).encode("ascii")
         )
 
-    def write(self, chunk: Chunk, xyz: np.ndarray) -> None:
+    def write_encoded(self, item: tuple[Chunk, np.ndarray]) -> None:
+        _, xyz = item
         self.f.write(np.ascontiguousarray(xyz, dtype=self.dtype).tobytes())
 
     def close(self) -> None:

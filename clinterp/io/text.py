@@ -180,7 +180,8 @@ class TextWriter(Writer):
         for line in preamble or ():
             self.f.write(line + "\n")
 
-    def write(self, chunk: Chunk, xyz: np.ndarray) -> None:
+    def write_encoded(self, item: tuple[Chunk, np.ndarray]) -> None:
+        chunk, xyz = item
         rows = np.asarray(xyz).tolist()
         if self.cols is None or chunk.raw is None:
             line = self.sep.join([self.spec] * 3) + "\n"
