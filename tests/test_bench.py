@@ -500,3 +500,18 @@ def test_add_fractions() -> None:
     na = {"dtype": "float32", "status": "n/a"}
     bench_run.add_fractions(na, peak)
     assert "frac_peak" not in na
+
+
+def test_file_benchmark_tiny(tmp_path: Path) -> None:
+    """bench/files.py runs end to end at a tiny size and reports every baseline and target."""
+    from bench import files as bench_files
+
+    rows = bench_files.run(3000, 1, tmp_path, rss=False)
+    assert [r["kind"] for r in rows] == ["las", "laz", "npy32", "npy64"]
+    for r in rows:
+        assert r["serial_pts"] > 0 and r["pipelined_pts"] > 0 and r["cp_MBs"] > 0
+    by = {r["kind"]: r for r in rows}
+    assert by["las"]["laspy_pts"] > 0 and by["laz"]["laspy1_pts"] > 0
+    assert by["npy32"]["memory_pts"] > 0
+    text = bench_files.markdown(rows)
+    assert "`.laz` ≥ 1.6× single-threaded laspy" in text and "| las |" in text

@@ -413,7 +413,7 @@ def correct_file(
     backend: str = "opencl",
     in_place: bool = False,
     progress: bool | Callable[[int], None] | None = None,
-    pipeline: bool | None = None,
+    pipeline: bool = True,
     parallel: bool = True,
     new_offset: bool = False,
 ) -> CorrectionResult:
@@ -443,12 +443,10 @@ def correct_file(
     progress : bool or callable, optional
         ``True`` shows a tqdm progress bar (default: only when stderr is a terminal); a callable
         is called with the number of points of each chunk written.
-    pipeline : bool, optional
-        ``True``: read, correct and write in three overlapping threads; ``False``: one after
-        the other in this thread (the same output, byte for byte). Default: overlap when the
-        model runs on a GPU, whose kernels leave the host's cores to the reader and writer;
-        on a CPU device the kernel already uses every core, and overlapping it with the file
-        work measured 1.4-2x slower on 2 cores (``bench/NOTES.md``).
+    pipeline : bool
+        Read, correct and write in three overlapping threads (default); ``False`` runs them one
+        after the other in this thread (the same output, byte for byte). Measured on 2 cores
+        (``bench/RESULTS.md``): npy float32 2.5x faster pipelined, LAS and LAZ the same.
     parallel : bool
         LAZ: decompress and compress on every core (lazrs's parallel codec); ``False`` uses one
         core per direction. The output is the same either way.
@@ -483,8 +481,6 @@ def correct_file(
             f"output {str(out)!r}: outside='nan' cannot be stored in LAS/LAZ integer "
             "coordinates; use 'extrapolate', 'clamp' or 'raise', or write .npy/.ply/text"
         )
-    if pipeline is None:
-        pipeline = _device_is_gpu(device) if backend == "opencl" else False
     t0 = time.perf_counter()
     options: dict[str, Any] = {"parallel": bool(parallel)}
     try:
@@ -500,16 +496,6 @@ def correct_file(
         res.offsets_changed = True
     res.seconds = time.perf_counter() - t0
     return res
-
-
-def _device_is_gpu(device: Any) -> bool:
-    from ..engine import get_runtime
-
-    try:
-        rt = get_runtime(device)
-    except Exception:  # no OpenCL: the model's own call will say so
-        return False
-    return not rt.is_cpu
 
 
 def _same_path(src: Path, out: Path) -> bool:
