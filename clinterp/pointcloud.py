@@ -3,34 +3,5 @@ format, one for the pipeline). This module re-exports the public names for old i
 
 from __future__ import annotations
 
-from .io import (
-    DEFAULT_FILE_CHUNK,
-    FORMATS,
-    NEW_LAS_SCALE,
-    Chunk,
-    CloudReader,
-    CoordinateOverflowError,
-    CorrectionResult,
-    correct_file,
-    correct_files,
-    file_format,
-    open_cloud,
-    read_points,
-    write_points,
-)
-
-__all__ = [
-    "DEFAULT_FILE_CHUNK",
-    "FORMATS",
-    "NEW_LAS_SCALE",
-    "Chunk",
-    "CloudReader",
-    "CoordinateOverflowError",
-    "CorrectionResult",
-    "correct_file",
-    "correct_files",
-    "file_format",
-    "open_cloud",
-    "read_points",
-    "write_points",
-]
+from .io import *  # noqa: F403
+from .io import __all__  # noqa: F401

@@ -55,7 +55,6 @@ from ._base import (
     CoordinateOverflowError,
     Writer,
     copy_range,
-    is_copc,
     optional,
 )
 
@@ -617,7 +616,3 @@ class LasWriter(Writer):
             self._open(self._header(None))
         self.w.close()
 
-
-def copc_input(path: Path) -> bool:
-    """Whether ``path`` is a COPC file (by name; the COPC VLR decides when it is read)."""
-    return is_copc(path)
