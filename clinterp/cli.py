@@ -108,18 +108,6 @@ def _require_matplotlib() -> Any:
     return plt
 
 
-def _check_writable_target(path: str, what: str) -> Path:
-    p = Path(path)
-    parent = p.parent if str(p.parent) else Path(".")
-    if not parent.is_dir():
-        raise UserError(f"{what} directory {str(parent)!r} does not exist")
-    if not os.access(parent, os.W_OK):
-        raise UserError(f"{what} directory {str(parent)!r} is not writable")
-    if p.is_dir():
-        raise UserError(f"{what} {str(p)!r} is a directory")
-    return p
-
-
 def _residual_stats(r: np.ndarray) -> tuple[float, float, np.ndarray]:
     """RMS and max of the 3-D residual length, RMS per axis."""
     length2 = np.einsum("ij,ij->i", r, r)
@@ -251,12 +239,13 @@ def plot_fit(
 
 def _cmd_fit(args: argparse.Namespace) -> int:
     from .distortion import fit_distortion
-    from .pointcloud import read_points
+    from .io import read_points
+    from .io._base import check_writable
 
-    out = _check_writable_target(args.output, "-o MODEL")
+    out = check_writable(args.output, "-o MODEL")
     if args.plot:
         _require_matplotlib()
-        _check_writable_target(args.plot, "--plot")
+        check_writable(args.plot, "--plot")
     if args.folds == 1:
         raise UserError("--folds must be >= 2 (or 0 to skip cross-validation), got 1")
     measured = read_points(args.measured, dtype=np.float64, name="MEASURED")

@@ -316,6 +316,13 @@ def check_output(output: str | os.PathLike, name: str = "output") -> tuple[Path,
             "field) and build a COPC index from it with a COPC writer such as PDAL's "
             "writers.copc"
         )
+    return check_writable(out, name), fmt
+
+
+def check_writable(path: str | os.PathLike, name: str) -> Path:
+    """``path`` as a Path, after checking that its folder exists and is writable and that it is
+    not a folder itself."""
+    out = Path(path)
     parent = out.parent if str(out.parent) else Path(".")
     if not parent.is_dir():
         raise FileNotFoundError(f"{name} directory {str(parent)!r} does not exist")
@@ -323,7 +330,7 @@ def check_output(output: str | os.PathLike, name: str = "output") -> tuple[Path,
         raise PermissionError(f"{name} directory {str(parent)!r} is not writable")
     if out.is_dir():
         raise ValueError(f"{name} {str(out)!r} is a directory")
-    return out, fmt
+    return out
 
 
 def same_file(a: Path, b: Path) -> bool:

@@ -173,22 +173,8 @@ def parse_layout(path: Path) -> LasLayout:
                         "finite and the scales non-zero")
         if opd < hsize or opd > size:
             raise _fail(path, f"offset to point data {opd} outside [{hsize}, {size}]")
-        vlrs: list[Record] = []
-        pos = hsize
-        f.seek(pos)
-        for i in range(nvlr):
-            h = f.read(54)
-            if len(h) < 54 or pos + 54 > opd:
-                raise _fail(path, f"VLR {i} of {nvlr} runs past the start of the point data")
-            (rl,) = struct.unpack_from("<H", h, 20)
-            rec = Record(pos, 54 + rl, h[2:18].split(b"\0", 1)[0],
-                         struct.unpack_from("<H", h, 18)[0], pos + 54)
-            if pos + rec.size > opd:
-                raise _fail(path, f"VLR {i} ({rec.user_id!r}, {rec.record_id}) runs past the "
-                            "start of the point data")
-            vlrs.append(rec)
-            pos += rec.size
-            f.seek(pos)
+        vlrs, pos = _read_records(f, path, hsize, nvlr, "VLR", opd,
+                                  "the start of the point data")
         layout = LasLayout(path, size, (major, minor), hsize, opd, pf, compressed, rlen, int(n),
                            scales, offsets, genc, int(wf), int(evlr_start), vlrs, [], pos)
         laz = [v for v in vlrs if v.key == _LASZIP]
@@ -220,21 +206,32 @@ def parse_layout(path: Path) -> LasLayout:
             if minor >= 4 and nevlr:
                 after.append(int(evlr_start))
             layout.points_end = min(after)
-        pos = int(evlr_start)
-        for i in range(nevlr if minor >= 4 else 0):
-            f.seek(pos)
-            h = f.read(60)
-            if len(h) < 60:
-                raise _fail(path, f"EVLR {i} of {nevlr} runs past the end of the file")
-            (rl,) = struct.unpack_from("<Q", h, 20)
-            rec = Record(pos, 60 + rl, h[2:18].split(b"\0", 1)[0],
-                         struct.unpack_from("<H", h, 18)[0], pos + 60)
-            if pos + rec.size > size:
-                raise _fail(path, f"EVLR {i} ({rec.user_id!r}, {rec.record_id}) runs past the "
-                            "end of the file")
-            layout.evlrs.append(rec)
-            pos += rec.size
+        if minor >= 4:
+            layout.evlrs, _ = _read_records(f, path, int(evlr_start), nevlr, "EVLR", size,
+                                            "the end of the file")
     return layout
+
+
+def _read_records(f: BinaryIO, path: Path, pos: int, count: int, kind: str, limit: int,
+                  limit_name: str) -> tuple[list[Record], int]:
+    """Parse ``count`` VLRs (54-byte headers, u16 length) or EVLRs (60 bytes, u64) from ``pos``,
+    each ending by ``limit``; the records and the position after the last."""
+    head, fmt = (54, "<H") if kind == "VLR" else (60, "<Q")
+    out: list[Record] = []
+    for i in range(count):
+        f.seek(pos)
+        h = f.read(head)
+        if len(h) < head or pos + head > limit:
+            raise _fail(path, f"{kind} {i} of {count} runs past {limit_name}")
+        (rl,) = struct.unpack_from(fmt, h, 20)
+        rec = Record(pos, head + rl, h[2:18].split(b"\0", 1)[0],
+                     struct.unpack_from("<H", h, 18)[0], pos + head)
+        if pos + rec.size > limit:
+            raise _fail(path, f"{kind} {i} ({rec.user_id!r}, {rec.record_id}) runs past "
+                        f"{limit_name}")
+        out.append(rec)
+        pos += rec.size
+    return out, pos
 
 
 def _xyz_view(buf: np.ndarray, record_length: int) -> np.ndarray:

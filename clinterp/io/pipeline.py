@@ -52,6 +52,7 @@ from ._base import (
     check_readable,
     file_format,
     optional,
+    same_file,
 )
 from .las import LasReader, LasWriter, choose_offsets
 from .npy import NpyReader, NpyWriter
@@ -471,7 +472,7 @@ def correct_file(
     src_fmt = file_format(input, "input")
     out, out_fmt = check_output(output, "output")
     src = check_readable(input, "input")
-    same = _same_path(src, out)
+    same = same_file(src, out)
     if same and not in_place:
         raise ValueError(
             f"output {str(out)!r} is the input file; pass in_place=True (--in-place) to replace it"
@@ -496,12 +497,6 @@ def correct_file(
         res.offsets_changed = True
     res.seconds = time.perf_counter() - t0
     return res
-
-
-def _same_path(src: Path, out: Path) -> bool:
-    from ._base import same_file
-
-    return same_file(src, out)
 
 
 def _output_scales(src: Path, src_fmt: str) -> np.ndarray | None:
