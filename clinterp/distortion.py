@@ -356,6 +356,65 @@ class DistortionModel:
 
     __call__ = correct
 
+    def correct_records(
+        self,
+        records: np.ndarray,
+        record_length: int,
+        scales: ArrayLike,
+        offsets: ArrayLike,
+        out_offsets: ArrayLike | None = None,
+        *,
+        outside: str = "extrapolate",
+        backend: str = "opencl",
+        device: Any = None,
+        chunk: int | None = None,
+    ) -> np.ndarray:
+        """Correct packed LAS point records in place (their int32 X/Y/Z fields).
+
+        The kernel converts, corrects and rounds in one pass (float64; the same bits as
+        :meth:`correct` on ``X * scale + offset`` rounded with ``rint((y - offset) / scale)``),
+        see :func:`clinterp.reference.tensor.tensor_bernstein_records`. Only for
+        ``basis="bernstein"``.
+
+        Parameters
+        ----------
+        records : ndarray of uint8
+            ``n * record_length`` bytes, C-contiguous, writeable; updated in place.
+        record_length : int
+            Bytes per record.
+        scales, offsets : array_like, shape (3,)
+            The file's coordinate scale and offset.
+        out_offsets : array_like, shape (3,), optional
+            Offset of the stored results (default ``offsets``).
+        outside : {"extrapolate", "clamp"}
+            Rule outside the box.
+        backend, device, chunk
+            As in :meth:`correct`.
+
+        Returns
+        -------
+        ndarray of uint8, shape (n,)
+            Per point: 1 outside the box, 2 result outside int32 or NaN (that record is kept).
+
+        Raises
+        ------
+        NotImplementedError
+            For ``basis="bspline"`` (use :meth:`correct`).
+        """
+        if self.basis != "bernstein":
+            raise NotImplementedError("correct_records needs basis='bernstein'")
+        check_backend(backend)
+        oo = offsets if out_offsets is None else out_offsets
+        args = (self.coefficients, self.box[0], self.box[1], records, record_length, scales,
+                offsets, scales, oo, outside)
+        if backend == "numpy":
+            from .reference.tensor import tensor_bernstein_records
+
+            return tensor_bernstein_records(*args)
+        from .tensor import tensor_bernstein_records_cl
+
+        return tensor_bernstein_records_cl(*args, device=device, chunk=chunk)
+
     def header(self) -> dict[str, Any]:
         """The JSON header written by :meth:`save`."""
         from . import __version__

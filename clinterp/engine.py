@@ -480,6 +480,7 @@ def launch(
     inputs: Sequence[np.ndarray] = (),
     outputs: Sequence[tuple[tuple[int, ...], Any]] = (),
     consts: Sequence[np.ndarray] = (),
+    inouts: Sequence[np.ndarray] = (),
     scalars: Sequence[Any] = (),
     chunk: int | None = None,
     points_per_item: int = 1,
@@ -489,7 +490,7 @@ def launch(
     """Run ``kernel_name`` over ``n`` points and return its per-point outputs.
 
     The kernel is called once per chunk as
-    ``kernel(int n_chunk, inputs..., outputs..., consts..., scalars...)``.
+    ``kernel(int n_chunk, inputs..., inouts..., outputs..., consts..., scalars...)``.
 
     Parameters
     ----------
@@ -507,6 +508,9 @@ def launch(
         Trailing shape and dtype of each per-point output; allocated as ``(n, *shape)``.
     consts : sequence of ndarray
         Read-only tables shared by all points (uploaded once per call).
+    inouts : sequence of ndarray
+        Per-point C-contiguous arrays of shape ``(n, ...)`` that the kernel reads and updates in
+        place (the caller's memory itself on zero-copy devices, copied back elsewhere).
     scalars : sequence of numpy scalars
         Appended after the buffers (use explicit numpy types: ``np.int32``, ``np.float32``...).
     chunk : int, optional
@@ -533,12 +537,20 @@ def launch(
         if a.shape[:1] != (n,):
             raise ValueError(f"launch input {i} has shape {a.shape}, expected ({n}, ...)")
         ins.append(a)
+    ios = []
+    for i, a in enumerate(inouts):
+        if not (isinstance(a, np.ndarray) and a.flags.c_contiguous and a.flags.writeable):
+            raise ValueError(f"launch inout {i} must be a writeable C-contiguous ndarray")
+        if a.shape[:1] != (n,):
+            raise ValueError(f"launch inout {i} has shape {a.shape}, expected ({n}, ...)")
+        ios.append(a)
     outs = [output_pool.empty((n, *tuple(shape)), dt) for shape, dt in outputs]
     if stats is not None:
         stats.update(kernel_s=0.0, chunks=0, chunk=0)
     if n == 0:
         return outs
-    bytes_pp = sum(a[:1].nbytes for a in ins) + sum(o[:1].nbytes for o in outs)
+    bytes_pp = (sum(a[:1].nbytes for a in ins) + sum(a[:1].nbytes for a in ios)
+                + sum(o[:1].nbytes for o in outs))
     if chunk is None:
         chunk = default_chunk(rt, bytes_pp)
     chunk = min(check_int(chunk, "chunk", 1), 2**31 - 1)
@@ -553,11 +565,13 @@ def launch(
     kernel = rt.kernel(program, kernel_name)
     events = []
     dev_in: list[Any] = []
+    dev_io: list[Any] = []
     dev_out: list[Any] = []
     zero_copy = rt.zero_copy
     if not zero_copy:
         size = min(chunk, n)
         dev_in = [cl.Buffer(ctx, mf.READ_ONLY, max(1, a[:size].nbytes)) for a in ins]
+        dev_io = [cl.Buffer(ctx, mf.READ_WRITE, max(1, a[:size].nbytes)) for a in ios]
         dev_out = [cl.Buffer(ctx, mf.WRITE_ONLY, max(1, o[:size].nbytes)) for o in outs]
     n_chunks = 0
     for start in range(0, n, chunk):
@@ -568,32 +582,36 @@ def launch(
             bin_ = [
                 cl.Buffer(ctx, mf.READ_ONLY | mf.USE_HOST_PTR, hostbuf=a[start:stop]) for a in ins
             ]
+            bio = [
+                cl.Buffer(ctx, mf.READ_WRITE | mf.USE_HOST_PTR, hostbuf=a[start:stop])
+                for a in ios
+            ]
             bout = [
                 cl.Buffer(ctx, mf.WRITE_ONLY | mf.USE_HOST_PTR, hostbuf=o[start:stop])
                 for o in outs
             ]
         else:
-            for a, b in zip(ins, dev_in):
+            for a, b in zip([*ins, *ios], [*dev_in, *dev_io]):
                 cl.enqueue_copy(queue, b, a[start:stop], is_blocking=False)
-            bin_, bout = dev_in, dev_out
+            bin_, bio, bout = dev_in, dev_io, dev_out
         items = -(-m // ppi)
         if local_size:
             gsize = -(-items // local_size) * local_size
             lsize: tuple[int] | None = (local_size,)
         else:
             gsize, lsize = items, None
-        kernel.set_args(np.int32(m), *bin_, *bout, *const_bufs, *scalars)
+        kernel.set_args(np.int32(m), *bin_, *bio, *bout, *const_bufs, *scalars)
         ev = cl.enqueue_nd_range_kernel(queue, kernel, (gsize,), lsize)
         events.append(ev)
         if zero_copy:
-            for o, b in zip(outs, bout):
+            for o, b in zip([*ios, *outs], [*bio, *bout]):
                 # map/unmap makes the kernel's writes visible on the host (a no-op copy on PoCL)
                 mapped, _ = cl.enqueue_map_buffer(
                     queue, b, cl.map_flags.READ, 0, o[start:stop].shape, o.dtype
                 )
                 mapped.base.release(queue)
         else:
-            for o, b in zip(outs, dev_out):
+            for o, b in zip([*ios, *outs], [*dev_io, *dev_out]):
                 cl.enqueue_copy(queue, o[start:stop], b, is_blocking=False)
         n_chunks += 1
     queue.finish()

@@ -23,6 +23,7 @@ from .reference.tensor import (
     check_box,
     check_bspline_args,
     check_points,
+    check_records,
     outside_mask,
     raise_if_outside,
     tensor_bernstein_evaluate,
@@ -179,6 +180,70 @@ def _bernstein_cl(
         parts.append(res[0])
     out = parts[0] if len(parts) == 1 else np.concatenate(parts, axis=1)
     return out.reshape((*x.shape[:-1], *vshape))
+
+
+def tensor_bernstein_records_cl(
+    c: ArrayLike,
+    lo: ArrayLike,
+    hi: ArrayLike,
+    records: np.ndarray,
+    record_length: int,
+    scales: ArrayLike,
+    offsets: ArrayLike,
+    out_scales: ArrayLike,
+    out_offsets: ArrayLike,
+    outside: str = "extrapolate",
+    *,
+    device: Any = None,
+    chunk: int | None = None,
+    stats: dict | None = None,
+) -> np.ndarray:
+    """OpenCL twin of :func:`clinterp.reference.tensor.tensor_bernstein_records`.
+
+    The kernel reads the X/Y/Z fields of the packed records, converts them, evaluates and writes
+    the rounded results back, all in float64 (the same bits as the reference: the conversions
+    are not contracted into fused multiply-adds), so the host only moves bytes.
+
+    Parameters
+    ----------
+    c, lo, hi, records, record_length, scales, offsets, out_scales, out_offsets, outside
+        As in the reference (3-D -> 3-D, degrees up to :data:`MAX_KERNEL_DEGREE`).
+    device, chunk, stats
+        As in :func:`tensor_bernstein_evaluate_cl`.
+
+    Returns
+    -------
+    ndarray of uint8, shape (n,)
+        The per-point flags.
+    """
+    rec, L, conv = check_records(records, record_length, scales, offsets, out_scales,
+                                 out_offsets)
+    if outside not in ("extrapolate", "clamp"):
+        raise ValueError(f"outside must be 'extrapolate' or 'clamp' here, got {outside!r}")
+    lo, hi = check_box(lo, hi)
+    if lo.size != 3:
+        raise ValueError(f"the box must be 3-D, got {lo.size}-D")
+    c = _check_coefficients(c, 3)
+    if c.shape[3:] != (3,):
+        raise ValueError(f"c must have shape (K0, K1, K2, 3), got {c.shape}")
+    degrees = tuple(k - 1 for k in c.shape[:3])
+    _check_kernel_shape(3, degrees)
+    chunk = _check_chunk(chunk)
+    rt = engine.get_runtime(device)
+    dtype = np.dtype(np.float64)
+    rt.check_dtype(dtype)
+    defines = {"KIND": 2, "NDIM": 3, "NV": 3, "D0": degrees[0], "D1": degrees[1],
+               "D2": degrees[2]}
+    prog = rt.program("tensor", dtype, defines)
+    n = rec.shape[0]
+    (flags,) = engine.launch(
+        rt, prog, "tensor_bernstein_records", n=n, inouts=[rec], outputs=[((), np.uint8)],
+        consts=[np.ascontiguousarray(c, np.float64).reshape(-1),
+                np.concatenate([lo, hi]).astype(np.float64), conv],
+        scalars=[np.int32(engine.OUTSIDE_CODES[outside]), np.int32(1), np.int32(L)],
+        chunk=chunk, points_per_item=8, local_size=_LOCAL_SIZE, stats=stats,
+    )
+    return flags
 
 
 def _value_groups(nv: int, terms: int) -> list[tuple[int, int]]:

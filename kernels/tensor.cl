@@ -157,11 +157,39 @@ typedef struct __attribute__((packed)) {
                  : (u[a] > (vec_t)(REAL(1)) ? (vec_t)(REAL(1)) : u[a]);            \
     }
 
+#if KIND == 2
+#if NDIM != 3 || NV != 3 || !REAL_IS_DOUBLE
+#error "tensor_bernstein_records: NDIM 3, NV 3, double"
+#endif
+/* X, Y, Z of a LAS point record: int32 at bytes 0, 4, 8 (any record alignment) */
+typedef struct __attribute__((packed)) {
+    int c[3];
+} xyz_rec_t;
+#define REC(p) ((global xyz_rec_t *)(rec + (size_t)(p) * (size_t)reclen))
+/* round to nearest, ties to even, for |q| < 2^51 (exact: the sum is rounded once) */
+#define RINT_MAGIC 6755399441055744.0
+#endif
+
+#if KIND == 0 || KIND == 2
 #if KIND == 0
 kernel void tensor_bernstein(const int n, X_ARGS, global real_t *restrict out,
                              global uchar *restrict flags, global const real_t *restrict coef,
                              global const real_t *restrict box, const int outside,
                              const int count)
+#else
+/* tensor_bernstein_records: the same polynomial on the X/Y/Z fields of packed LAS records,
+ * updated in place. x = X * scale + offset (xf[0..2], xf[3..5]); the result y is stored as
+ * rint((y - out_offset) / out_scale) (xf[6..8], xf[9..11]), each operation rounded on its own
+ * (FP_CONTRACT OFF: the same bits as numpy's separate multiply, add, subtract, divide). A point
+ * whose rounded result leaves int32 (or is NaN) keeps its fields and gets flag bit 2; bit 1 is
+ * "outside the box" (written when count is set). */
+kernel void tensor_bernstein_records(const int n, global uchar *restrict rec,
+                                     global uchar *restrict flags,
+                                     global const real_t *restrict coef,
+                                     global const real_t *restrict box,
+                                     global const real_t *restrict xf, const int outside,
+                                     const int count, const int reclen)
+#endif
 {
     const int base = (int)get_global_id(0) * LANES;
     if (base >= n) return;
@@ -169,6 +197,18 @@ kernel void tensor_bernstein(const int n, X_ARGS, global real_t *restrict out,
 
     /* ---- load LANES points; the tail item pads with lo (a point inside the box) ---- */
     vec_t xs[NDIM];
+#if KIND == 2
+    {
+#pragma OPENCL FP_CONTRACT OFF
+        real_t t_[NDIM][LANES];
+        for (int l = 0; l < LANES; ++l) {
+            const int p = base + l < n ? base + l : base;
+            const xyz_rec_t r_ = *REC(p);
+            for (int a = 0; a < NDIM; ++a) t_[a][l] = (real_t)r_.c[a] * xf[a] + xf[3 + a];
+        }
+        for (int a = 0; a < NDIM; ++a) xs[a] = VLOAD(0, t_[a]);
+    }
+#else
     if (full) {
         /* LANES consecutive rows (x_0..x_{N-1}) are LANES*NDIM contiguous values */
         global const real_t *xb = x + base * NDIM;
@@ -194,6 +234,7 @@ kernel void tensor_bernstein(const int n, X_ARGS, global real_t *restrict out,
         }
         for (int a = 0; a < NDIM; ++a) xs[a] = VLOAD(0, t_[a]);
     }
+#endif
 
     /* ---- scale to the box, outside rule, 1-D bases ---- */
     mask_t out_m = (mask_t)(0);
@@ -258,6 +299,31 @@ kernel void tensor_bernstein(const int n, X_ARGS, global real_t *restrict out,
     if (outside == OUTSIDE_NAN)
         UNROLL for (int v = 0; v < NV; ++v) acc0[v] = out_m ? (vec_t)(REAL_NAN) : acc0[v];
 
+#if KIND == 2
+    {
+        const int m = full ? LANES : n - base;
+        real_t q_[NV][LANES];
+        uchar f_[LANES];
+        mask_t bad = (mask_t)(0);
+        UNROLL for (int v = 0; v < NV; ++v) {
+            const vec_t q = (acc0[v] - (vec_t)xf[9 + v]) / (vec_t)xf[6 + v];
+            const vec_t r = (q + (vec_t)RINT_MAGIC) - (vec_t)RINT_MAGIC;
+            bad = bad | !(q > (vec_t)(-2251799813685248.0) && q < (vec_t)2251799813685248.0)
+                | (r < (vec_t)(-2147483648.0)) | (r > (vec_t)2147483647.0);
+            VSTORE(r, 0, q_[v]);
+        }
+        VSTORE(CONVERT_FLAG((out_m & (mask_t)(1)) | (bad & (mask_t)(2))), 0, f_);
+        for (int l = 0; l < m; ++l) {
+            if (!(f_[l] & 2)) {
+                global xyz_rec_t *w_ = REC(base + l);
+                xyz_rec_t r_;
+                for (int v = 0; v < NV; ++v) r_.c[v] = (int)q_[v][l];
+                *w_ = r_;
+            }
+            flags[base + l] = count ? f_[l] : (f_[l] & 2);
+        }
+    }
+#else
     /* ---- store: the LANES*NV values of the item are contiguous in out ---- */
     global real_t *ob = out + base * NV;
     if (full) {
@@ -276,8 +342,9 @@ kernel void tensor_bernstein(const int n, X_ARGS, global real_t *restrict out,
             for (int l = 0; l < m; ++l) flags[base + l] = f_[l];
         }
     }
+#endif /* KIND == 2 */
 }
-#endif /* KIND == 0 */
+#endif /* KIND == 0 || KIND == 2 */
 
 /* ======================================================================================== */
 /* Tensor-product B-spline: one point per work-item.                                        */

@@ -246,6 +246,9 @@ class LasRaw:
 
     records: np.ndarray  # uint8, (m * record_length,)
     laz_chunks: list[int] | None = None
+    #: the corrected fields are in place but their bounds are not yet taken (the record
+    #: kernel's chunks: the writer thread takes them, beside the next kernel)
+    bounds_pending: bool = False
 
 
 class LasReader(CloudReader):
@@ -505,8 +508,64 @@ class LasPassWriter(Writer):
         self.hi = np.maximum(self.hi, hi)
         return raw
 
+    def fused(self, model: Any, outside: str) -> bool:
+        """Whether :meth:`correct_in_place` can serve ``model`` (a Bernstein
+        :class:`~clinterp.DistortionModel`; not the ``"nan"`` rule, which integers cannot
+        hold)."""
+        return (callable(getattr(model, "correct_records", None))
+                and getattr(model, "basis", None) == "bernstein"
+                and outside in ("extrapolate", "clamp", "raise"))
+
+    def correct_in_place(self, model: Any, chunk: Chunk, outside: str, backend: str,
+                         device: Any) -> tuple[LasRaw, int]:
+        """Correct the chunk's records in place with the model's record kernel (no float
+        coordinates on the host): the encoded chunk for :meth:`write_encoded` and the number of
+        points outside the box.
+
+        Raises
+        ------
+        OutsideDomainError
+            ``outside="raise"`` and points outside the box (``first_index`` within the chunk).
+        CoordinateOverflowError
+            A corrected point leaves the int32 fields (the message gives the range).
+        """
+        from ..errors import OutsideDomainError
+
+        raw: LasRaw = chunk.raw
+        src = self.src
+        L = src.record_length
+        flags = model.correct_records(
+            raw.records, L, src.scales, src.offsets, self.offsets,
+            outside="extrapolate" if outside == "raise" else outside, backend=backend,
+            device=device)
+        out = flags & 1
+        n_out = int(np.count_nonzero(out))
+        if outside == "raise" and n_out:
+            raise OutsideDomainError(
+                f"{n_out} point(s) outside the model's box, the first at row "
+                f"{int(np.argmax(out))}", count=n_out, first_index=int(np.argmax(out)))
+        bad = flags & 2
+        ints = _xyz_view(raw.records, L)
+        if bad.any():  # those records kept their input fields: say what they became
+            sel = np.nonzero(bad)[0]
+            xyz = ints[sel] * src.scales + src.offsets
+            fixed = np.asarray(model.correct(xyz, outside=outside if outside != "raise"
+                                             else "extrapolate", backend=backend,
+                                             device=device))
+            _encode(fixed, np.empty((len(sel), 3), _INT32), self.scales, self.offsets,
+                    self.target)
+        raw.bounds_pending = True
+        return raw, n_out
+
     def write_encoded(self, raw: LasRaw) -> None:
         L = self.src.record_length
+        if raw.bounds_pending:
+            ints = _xyz_view(raw.records, L)
+            for j in range(3):
+                col = ints[:, j]
+                self.lo[j] = min(self.lo[j], col.min())
+                self.hi[j] = max(self.hi[j], col.max())
+            raw.bounds_pending = False
         if self.compressor is None:
             self.f.write(raw.records.data)
         elif self.variable:

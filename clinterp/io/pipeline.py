@@ -359,7 +359,10 @@ class _WriterThread:
             self.stop.set()
 
     def write(self, chunk: Chunk, xyz: np.ndarray) -> None:
-        item = self.writer.encode(chunk, xyz)  # CPU work here, the I/O in the thread
+        self.put(self.writer.encode(chunk, xyz))  # CPU work here, the I/O in the thread
+
+    def put(self, item: Any) -> None:
+        """Queue an encoded chunk for ``writer.write_encoded``."""
         if self.error is not None or not _put(self.q, item, self.stop):
             self._raise()
 
@@ -383,6 +386,9 @@ class _SerialWriter:
 
     def write(self, chunk: Chunk, xyz: np.ndarray) -> None:
         self.writer.write(chunk, xyz)
+
+    def put(self, item: Any) -> None:
+        self.writer.write_encoded(item)
 
     def finish(self) -> None:
         pass
@@ -560,14 +566,22 @@ def _run(model: Any, src: Path, src_fmt: str, out: Path, out_fmt: str, same: boo
             stages.append(sink)
         else:
             sink = _SerialWriter(writer)
+        fused = getattr(writer, "fused", None)
+        fused = bool(fused is not None and fused(model, outside))
         for c in chunks:
-            c.decoded()
-            _check_chunk_finite(reader, c, (x.decoded() for x in chunks))
             t1 = time.perf_counter()
             try:
-                corrected, k = model.correct(
-                    c.xyz, outside=outside, return_outside=True, backend=backend, device=device
-                )
+                if fused:  # LAS -> LAS: the kernel works on the records themselves
+                    encoded, k = writer.correct_in_place(  # type: ignore[attr-defined]
+                        model, c, outside, backend, device)
+                else:
+                    c.decoded()
+                    _check_chunk_finite(reader, c, (x.decoded() for x in chunks))
+                    t1 = time.perf_counter()
+                    corrected, k = model.correct(
+                        c.xyz, outside=outside, return_outside=True, backend=backend,
+                        device=device
+                    )
             except OutsideDomainError as exc:
                 raise OutsideDomainError(
                     f"{src}: {exc.count} point(s) of the chunk starting at row {c.start} lie "
@@ -577,9 +591,14 @@ def _run(model: Any, src: Path, src_fmt: str, out: Path, out_fmt: str, same: boo
                 ) from None
             t_corr += time.perf_counter() - t1
             n_out += int(k)
-            m = len(c.xyz)
-            sink.write(c, np.asarray(corrected))
-            del c, corrected
+            if fused:
+                m = c.raw.records.size // reader.layout.record_length  # type: ignore
+                sink.put(encoded)
+                del c, encoded
+            else:
+                m = len(c.xyz)
+                sink.write(c, np.asarray(corrected))
+                del c, corrected
             n_done += m
             n_chunks += 1
             if bar is not None:

@@ -14,6 +14,8 @@ Everything is computed in float64 (the oracle); results are float32 when the inp
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numpy.typing import ArrayLike
 
@@ -36,6 +38,7 @@ __all__ = [
     "outside_mask",
     "raise_if_outside",
     "tensor_bernstein_evaluate",
+    "tensor_bernstein_records",
     "tensor_bspline_evaluate",
 ]
 
@@ -223,6 +226,91 @@ def tensor_bernstein_evaluate(
             vals[outside_mask(xb.astype(out_dtype, copy=False), lo, hi)] = np.nan
         out[s : s + _BLOCK] = vals
     return out.reshape((*lead, *vshape)).astype(out_dtype, copy=False)
+
+
+#: flag values of :func:`tensor_bernstein_records`
+RECORD_OUTSIDE = 1
+RECORD_OVERFLOW = 2
+
+
+def check_records(records: Any, record_length: Any, scales: Any, offsets: Any,
+                  out_scales: Any, out_offsets: Any) -> tuple[np.ndarray, int, np.ndarray]:
+    """Validate the arguments of :func:`tensor_bernstein_records`; the records as ``(n, L)``
+    uint8 and the 12 conversion constants (in scale, in offset, out scale, out offset)."""
+    from .._validate import check_int
+
+    L = check_int(record_length, "record_length", 12)
+    if not (isinstance(records, np.ndarray) and records.dtype == np.uint8
+            and records.flags.c_contiguous and records.flags.writeable):
+        raise TypeError("records must be a writeable C-contiguous uint8 ndarray, got "
+                        f"{type(records).__name__}"
+                        + (f" of dtype {records.dtype}" if isinstance(records, np.ndarray)
+                           else ""))
+    if records.size % L:
+        raise ValueError(f"records hold {records.size} bytes, not a multiple of record_length "
+                         f"{L}")
+    conv = []
+    for name, v in (("scales", scales), ("offsets", offsets), ("out_scales", out_scales),
+                    ("out_offsets", out_offsets)):
+        a = as_real_array(v, name, dtype=np.float64, ndim=1)
+        if a.shape != (3,):
+            raise ValueError(f"{name} must have shape (3,), got {a.shape}")
+        if name.endswith("scales") and not (a != 0).all():
+            raise ValueError(f"{name} must be non-zero, got {a.tolist()}")
+        conv.append(a)
+    return records.reshape(-1, L), L, np.concatenate(conv)
+
+
+def tensor_bernstein_records(
+    c: ArrayLike, lo: ArrayLike, hi: ArrayLike, records: np.ndarray, record_length: int,
+    scales: ArrayLike, offsets: ArrayLike, out_scales: ArrayLike, out_offsets: ArrayLike,
+    outside: str = "extrapolate",
+) -> np.ndarray:
+    """A 3-D -> 3-D tensor Bernstein polynomial applied in place to packed LAS point records.
+
+    Every record starts with the int32 fields X, Y, Z; the point is
+    ``x = X * scales + offsets``, its image ``y = P(x)`` (as :func:`tensor_bernstein_evaluate`
+    computes it, in float64) is stored back as ``rint((y - out_offsets) / out_scales)``. A point
+    whose rounded image does not fit int32 (or is NaN) keeps its fields.
+
+    Parameters
+    ----------
+    c : array_like, shape (K_0, K_1, K_2, 3)
+        Coefficients.
+    lo, hi : array_like, shape (3,)
+        The box.
+    records : ndarray of uint8
+        ``n * record_length`` bytes (any shape, C-contiguous, writeable), updated in place.
+    record_length : int
+        Bytes per record (>= 12).
+    scales, offsets, out_scales, out_offsets : array_like, shape (3,)
+        The stored coordinates' scale and offset, before and after.
+    outside : {"extrapolate", "clamp"}
+        The polynomial's rule outside the box (``"nan"`` and ``"raise"`` have no integer
+        meaning here: the caller checks the box).
+
+    Returns
+    -------
+    ndarray of uint8, shape (n,)
+        Per point: :data:`RECORD_OUTSIDE` (outside the box) | :data:`RECORD_OVERFLOW` (kept).
+    """
+    rec, L, conv = check_records(records, record_length, scales, offsets, out_scales,
+                                 out_offsets)
+    if outside not in ("extrapolate", "clamp"):
+        raise ValueError(f"outside must be 'extrapolate' or 'clamp' here, got {outside!r}")
+    lo, hi = check_box(lo, hi)
+    n = rec.shape[0]
+    ints = np.ndarray((n, 3), dtype="<i4", buffer=rec, strides=(L, 4))
+    x = ints * conv[0:3] + conv[3:6]
+    y = tensor_bernstein_evaluate(c, lo, hi, x, outside)
+    with np.errstate(invalid="ignore"):
+        r = np.rint((y - conv[9:12]) / conv[6:9])
+        bad = ~((r >= -(2.0**31)) & (r <= 2.0**31 - 1)).all(axis=1)
+    ok = ~bad
+    ints[ok] = r[ok].astype(np.int32)
+    flags = outside_mask(x, lo, hi).astype(np.uint8) * RECORD_OUTSIDE
+    flags |= bad.astype(np.uint8) * RECORD_OVERFLOW
+    return flags
 
 
 def tensor_bspline_evaluate(
