@@ -108,7 +108,8 @@ print(time.perf_counter() - t)
 """
 
 
-def run(n: int, repeat: int, d: Path, seed: int = 0, rss: bool = True) -> list[dict[str, Any]]:
+def run(n: int, repeat: int, d: Path, seed: int = 0, rss: bool = True,
+        kinds: tuple[str, ...] = ("las", "laz", "npy32", "npy64")) -> list[dict[str, Any]]:
     """Measure every file kind; one row per kind."""
     import laspy
 
@@ -133,6 +134,8 @@ def run(n: int, repeat: int, d: Path, seed: int = 0, rss: bool = True) -> list[d
         for _ in range(max(1, min(repeat, 3))))
     rows = []
     for kind, src in files.items():
+        if kind not in kinds:
+            continue
         size = src.stat().st_size
         row: dict[str, Any] = {"kind": kind, "points": n, "MB": size / 1e6,
                                "startup_s": startup}
@@ -222,12 +225,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--repeat", type=int, default=3)
     p.add_argument("--dir", default=None, help="folder for the files (default: a temporary one)")
     p.add_argument("--no-rss", action="store_true", help="skip the peak-RSS subprocesses")
+    p.add_argument("--kinds", default="las,laz,npy32,npy64", help="which files (comma list)")
     p.add_argument("--markdown", default=None)
     p.add_argument("--json", default=None)
     a = p.parse_args(argv)
     d = Path(tempfile.mkdtemp(prefix="clinterp-bench-files-", dir=a.dir))
     try:
-        rows = run(int(a.points), a.repeat, d, rss=not a.no_rss)
+        rows = run(int(a.points), a.repeat, d, rss=not a.no_rss,
+                   kinds=tuple(a.kinds.split(",")))
     finally:
         shutil.rmtree(d, ignore_errors=True)
     text = markdown(rows)

@@ -368,7 +368,7 @@ class DistortionModel:
         backend: str = "opencl",
         device: Any = None,
         chunk: int | None = None,
-    ) -> np.ndarray:
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Correct packed LAS point records in place (their int32 X/Y/Z fields).
 
         The kernel converts, corrects and rounds in one pass (float64; the same bits as
@@ -393,8 +393,10 @@ class DistortionModel:
 
         Returns
         -------
-        ndarray of uint8, shape (n,)
+        flags : ndarray of uint8, shape (n,)
             Per point: 1 outside the box, 2 result outside int32 or NaN (that record is kept).
+        lo, hi : ndarray of int64, shape (3,)
+            Bounds of the integers stored.
 
         Raises
         ------

@@ -471,6 +471,13 @@ class OutputPool:
 output_pool = OutputPool()
 
 
+def _rows(a: np.ndarray, per_item: bool, start: int, stop: int, ppi: int) -> np.ndarray:
+    """The rows of ``a`` that points ``[start, stop)`` own (one per item for item outputs)."""
+    if per_item:
+        return a[start // ppi : -(-stop // ppi)]
+    return a[start:stop]
+
+
 def launch(
     rt: Runtime,
     program: Any,
@@ -478,7 +485,7 @@ def launch(
     *,
     n: int,
     inputs: Sequence[np.ndarray] = (),
-    outputs: Sequence[tuple[tuple[int, ...], Any]] = (),
+    outputs: Sequence[tuple[Any, ...]] = (),
     consts: Sequence[np.ndarray] = (),
     inouts: Sequence[np.ndarray] = (),
     scalars: Sequence[Any] = (),
@@ -504,8 +511,10 @@ def launch(
         Number of points.
     inputs : sequence of ndarray
         Per-point arrays of shape ``(n, ...)``; made C-contiguous once, then sliced per chunk.
-    outputs : sequence of (shape, dtype)
-        Trailing shape and dtype of each per-point output; allocated as ``(n, *shape)``.
+    outputs : sequence of (shape, dtype) or (shape, dtype, "item")
+        Trailing shape and dtype of each per-point output; allocated as ``(n, *shape)``. With
+        ``"item"``, one row per work-item instead: ``(ceil(n / points_per_item), *shape)``
+        (chunks then start at multiples of ``points_per_item``).
     consts : sequence of ndarray
         Read-only tables shared by all points (uploaded once per call).
     inouts : sequence of ndarray
@@ -544,16 +553,21 @@ def launch(
         if a.shape[:1] != (n,):
             raise ValueError(f"launch inout {i} has shape {a.shape}, expected ({n}, ...)")
         ios.append(a)
-    outs = [output_pool.empty((n, *tuple(shape)), dt) for shape, dt in outputs]
+    per_item = [len(o) > 2 and o[2] == "item" for o in outputs]
+    rows = -(-n // ppi)
+    outs = [output_pool.empty(((rows if it else n), *tuple(o[0])), o[1])
+            for o, it in zip(outputs, per_item)]
     if stats is not None:
         stats.update(kernel_s=0.0, chunks=0, chunk=0)
     if n == 0:
         return outs
     bytes_pp = (sum(a[:1].nbytes for a in ins) + sum(a[:1].nbytes for a in ios)
-                + sum(o[:1].nbytes for o in outs))
+                + sum(o[:1].nbytes for o, it in zip(outs, per_item) if not it))
     if chunk is None:
         chunk = default_chunk(rt, bytes_pp)
     chunk = min(check_int(chunk, "chunk", 1), 2**31 - 1)
+    if any(per_item):  # item rows must not straddle chunks
+        chunk = max(ppi, chunk - chunk % ppi)
     ctx, queue = rt.context, rt.queue
     mf = cl.mem_flags
     const_bufs = []
@@ -572,7 +586,8 @@ def launch(
         size = min(chunk, n)
         dev_in = [cl.Buffer(ctx, mf.READ_ONLY, max(1, a[:size].nbytes)) for a in ins]
         dev_io = [cl.Buffer(ctx, mf.READ_WRITE, max(1, a[:size].nbytes)) for a in ios]
-        dev_out = [cl.Buffer(ctx, mf.WRITE_ONLY, max(1, o[:size].nbytes)) for o in outs]
+        dev_out = [cl.Buffer(ctx, mf.WRITE_ONLY, max(1, _rows(o, it, 0, size, ppi).nbytes))
+                   for o, it in zip(outs, per_item)]
     n_chunks = 0
     for start in range(0, n, chunk):
         stop = min(n, start + chunk)
@@ -587,8 +602,9 @@ def launch(
                 for a in ios
             ]
             bout = [
-                cl.Buffer(ctx, mf.WRITE_ONLY | mf.USE_HOST_PTR, hostbuf=o[start:stop])
-                for o in outs
+                cl.Buffer(ctx, mf.WRITE_ONLY | mf.USE_HOST_PTR,
+                          hostbuf=_rows(o, it, start, stop, ppi))
+                for o, it in zip(outs, per_item)
             ]
         else:
             for a, b in zip([*ins, *ios], [*dev_in, *dev_io]):
@@ -604,15 +620,17 @@ def launch(
         ev = cl.enqueue_nd_range_kernel(queue, kernel, (gsize,), lsize)
         events.append(ev)
         if zero_copy:
-            for o, b in zip([*ios, *outs], [*bio, *bout]):
+            for o, it, b in zip([*ios, *outs], [False] * len(ios) + per_item, [*bio, *bout]):
                 # map/unmap makes the kernel's writes visible on the host (a no-op copy on PoCL)
+                part = _rows(o, it, start, stop, ppi)
                 mapped, _ = cl.enqueue_map_buffer(
-                    queue, b, cl.map_flags.READ, 0, o[start:stop].shape, o.dtype
+                    queue, b, cl.map_flags.READ, 0, part.shape, o.dtype
                 )
                 mapped.base.release(queue)
         else:
-            for o, b in zip([*ios, *outs], [*dev_io, *dev_out]):
-                cl.enqueue_copy(queue, o[start:stop], b, is_blocking=False)
+            for o, it, b in zip([*ios, *outs], [False] * len(ios) + per_item,
+                                [*dev_io, *dev_out]):
+                cl.enqueue_copy(queue, _rows(o, it, start, stop, ppi), b, is_blocking=False)
         n_chunks += 1
     queue.finish()
     if stats is not None:

@@ -197,7 +197,7 @@ def tensor_bernstein_records_cl(
     device: Any = None,
     chunk: int | None = None,
     stats: dict | None = None,
-) -> np.ndarray:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """OpenCL twin of :func:`clinterp.reference.tensor.tensor_bernstein_records`.
 
     The kernel reads the X/Y/Z fields of the packed records, converts them, evaluates and writes
@@ -213,8 +213,8 @@ def tensor_bernstein_records_cl(
 
     Returns
     -------
-    ndarray of uint8, shape (n,)
-        The per-point flags.
+    flags, lo, hi
+        As the reference's (the bounds from one row per work-item, reduced here).
     """
     rec, L, conv = check_records(records, record_length, scales, offsets, out_scales,
                                  out_offsets)
@@ -236,14 +236,18 @@ def tensor_bernstein_records_cl(
                "D2": degrees[2]}
     prog = rt.program("tensor", dtype, defines)
     n = rec.shape[0]
-    (flags,) = engine.launch(
-        rt, prog, "tensor_bernstein_records", n=n, inouts=[rec], outputs=[((), np.uint8)],
+    flags, bounds = engine.launch(
+        rt, prog, "tensor_bernstein_records", n=n, inouts=[rec],
+        outputs=[((), np.uint8), ((6,), np.int32, "item")],
         consts=[np.ascontiguousarray(c, np.float64).reshape(-1),
                 np.concatenate([lo, hi]).astype(np.float64), conv],
         scalars=[np.int32(engine.OUTSIDE_CODES[outside]), np.int32(1), np.int32(L)],
         chunk=chunk, points_per_item=8, local_size=_LOCAL_SIZE, stats=stats,
     )
-    return flags
+    if n == 0:
+        return flags, np.full(3, 2**31 - 1, np.int64), np.full(3, -(2**31), np.int64)
+    return (flags, bounds[:, :3].min(axis=0).astype(np.int64),
+            bounds[:, 3:].max(axis=0).astype(np.int64))
 
 
 def _value_groups(nv: int, terms: int) -> list[tuple[int, int]]:

@@ -181,10 +181,12 @@ kernel void tensor_bernstein(const int n, X_ARGS, global real_t *restrict out,
  * updated in place. x = X * scale + offset (xf[0..2], xf[3..5]); the result y is stored as
  * rint((y - out_offset) / out_scale) (xf[6..8], xf[9..11]), each operation rounded on its own
  * (FP_CONTRACT OFF: the same bits as numpy's separate multiply, add, subtract, divide). A point
- * whose rounded result leaves int32 (or is NaN) keeps its fields and gets flag bit 2; bit 1 is
- * "outside the box" (written when count is set). */
+ * whose rounded result leaves int32 (or is NaN) keeps its fields and gets flag value 2; value
+ * 1 is "outside the box" (written when count is set). bounds[6*item ..]: min x, y, z and max
+ * x, y, z of the integers the item stored (one row per LANES points). */
 kernel void tensor_bernstein_records(const int n, global uchar *restrict rec,
                                      global uchar *restrict flags,
+                                     global int *restrict bounds,
                                      global const real_t *restrict coef,
                                      global const real_t *restrict box,
                                      global const real_t *restrict xf, const int outside,
@@ -313,15 +315,25 @@ kernel void tensor_bernstein_records(const int n, global uchar *restrict rec,
             VSTORE(r, 0, q_[v]);
         }
         VSTORE(CONVERT_FLAG((out_m & (mask_t)(1)) | (bad & (mask_t)(2))), 0, f_);
+        int mn[NV], mx[NV];
+        for (int v = 0; v < NV; ++v) { mn[v] = INT_MAX; mx[v] = INT_MIN; }
         for (int l = 0; l < m; ++l) {
             if (!(f_[l] & 2)) {
                 global xyz_rec_t *w_ = REC(base + l);
                 xyz_rec_t r_;
-                for (int v = 0; v < NV; ++v) r_.c[v] = (int)q_[v][l];
+                for (int v = 0; v < NV; ++v) {
+                    const int iv = (int)q_[v][l];
+                    r_.c[v] = iv;
+                    mn[v] = iv < mn[v] ? iv : mn[v];
+                    mx[v] = iv > mx[v] ? iv : mx[v];
+                }
                 *w_ = r_;
             }
             flags[base + l] = count ? f_[l] : (f_[l] & 2);
         }
+        /* the item's bounds of the stored integers (INT_MAX/INT_MIN when none is stored) */
+        global int *bb = bounds + (size_t)(base / LANES) * (2 * NV);
+        for (int v = 0; v < NV; ++v) { bb[v] = mn[v]; bb[NV + v] = mx[v]; }
     }
 #else
     /* ---- store: the LANES*NV values of the item are contiguous in out ---- */

@@ -59,8 +59,10 @@ def test_records_match_the_float_path(impl: str, degree: int, L: int, outside: s
     buf = _records(n, L, 0.001)
     before = buf.copy()
     want, x = _expected(c, buf, L, sc, off, osc, ooff, outside)
-    flags = IMPLS[impl](c, LO, HI, buf, L, sc, off, osc, ooff, outside)
+    flags, lo, hi = IMPLS[impl](c, LO, HI, buf, L, sc, off, osc, ooff, outside)
     assert flags.shape == (n,) and flags.dtype == np.uint8
+    np.testing.assert_array_equal(lo, want.min(axis=0))
+    np.testing.assert_array_equal(hi, want.max(axis=0))
     assert not (flags & 2).any()
     np.testing.assert_array_equal(buf[:, :12].copy().view("<i4"), want)
     assert (buf[:, 12:] == before[:, 12:]).all()
@@ -80,8 +82,10 @@ def test_overflow_keeps_the_record(impl: str) -> None:
     before = buf.copy()
     sc = np.full(3, 0.001)
     want, _ = _expected(c, buf, L, sc, np.zeros(3), sc, np.zeros(3), "clamp")
-    flags = IMPLS[impl](c, LO, HI, buf, L, sc, np.zeros(3), sc, np.zeros(3), "clamp")
+    flags, lo, hi = IMPLS[impl](c, LO, HI, buf, L, sc, np.zeros(3), sc, np.zeros(3), "clamp")
     bad = (flags & 2).astype(bool)
+    np.testing.assert_array_equal(lo, want[~bad].min(axis=0))
+    np.testing.assert_array_equal(hi, want[~bad].max(axis=0))
     np.testing.assert_array_equal(bad, np.abs(want[:, 0]) > 2**31 - 1)
     assert 0 < bad.sum() < n
     assert (buf[bad] == before[bad]).all()

@@ -246,9 +246,8 @@ class LasRaw:
 
     records: np.ndarray  # uint8, (m * record_length,)
     laz_chunks: list[int] | None = None
-    #: the corrected fields are in place but their bounds are not yet taken (the record
-    #: kernel's chunks: the writer thread takes them, beside the next kernel)
-    bounds_pending: bool = False
+    #: ``records`` is a map of the output file itself: nothing to write
+    mapped: bool = False
 
 
 class LasReader(CloudReader):
@@ -435,7 +434,7 @@ class LasPassWriter(Writer):
     """
 
     def __init__(self, src: LasLayout, path: Path, target: Path, *, parallel: bool = True,
-                 offsets: Any = None) -> None:
+                 offsets: Any = None, mapped: bool = False) -> None:
         self.src = src
         self.target = target
         self.companions: list[tuple[Path, Path]] = []
@@ -446,6 +445,9 @@ class LasPassWriter(Writer):
         self.hi = np.full(3, -np.inf)
         self.compressor: Any = None
         self.variable = False
+        # LAS -> LAS with the record kernel: copy the whole file in the kernel (as cp does) and
+        # correct the copy's records where they lie, through memory-mapped windows
+        self.mapped = bool(mapped and not src.compressed and not self.compress and not src.copc)
         self.f: BinaryIO = open(path, "w+b")
         try:
             self._start(parallel)
@@ -482,6 +484,8 @@ class LasPassWriter(Writer):
             copy_range(fin, self.f, src.vlr_end, src.vlr_end + gap)
         self.f.seek(0, 2)
         self.offset_to_points = self.f.tell()
+        if self.mapped:
+            assert self.offset_to_points == src.offset_to_points
         if self.compress:
             assert lazrs is not None
             cls = lazrs.ParLasZipCompressor if parallel else lazrs.LasZipCompressor
@@ -507,6 +511,34 @@ class LasPassWriter(Writer):
         self.lo = np.minimum(self.lo, lo)
         self.hi = np.maximum(self.hi, hi)
         return raw
+
+    def mapped_chunks(self, size: int) -> Iterator[Chunk]:
+        """Chunks whose records are read-write memory maps of the output's own records (only
+        when the writer was made with ``mapped=True`` and the output is uncompressed LAS);
+        :meth:`correct_in_place` corrects them where they lie, :meth:`write_encoded` takes
+        their bounds, and dropping a chunk unmaps it."""
+        assert self.mapped
+        L = self.src.record_length
+        n = self.src.n_points
+        opd = self.offset_to_points
+        with open(self.src.path, "rb") as fin:
+            for start in range(0, n, size):
+                m = min(size, n - start)
+                # the chunk's records, copied in the kernel (in the reader thread, beside the
+                # previous chunk's correction), then mapped
+                copy_range(fin, self.f, opd + start * L, opd + (start + m) * L)
+                yield Chunk(start, None, LasRaw(self._map(opd + start * L, m * L), mapped=True))
+
+    def _map(self, offset: int, length: int) -> np.ndarray:
+        """A writeable view of bytes ``[offset, offset + length)`` of the output, mapped with its
+        pages populated here (in the reader thread) rather than faulted in by the kernel."""
+        import mmap
+
+        start = offset - offset % mmap.ALLOCATIONGRANULARITY
+        flags = mmap.MAP_SHARED | getattr(mmap, "MAP_POPULATE", 0)
+        mm = mmap.mmap(self.f.fileno(), offset + length - start, flags=flags,
+                       prot=mmap.PROT_READ | mmap.PROT_WRITE, offset=start)
+        return np.frombuffer(mm, np.uint8, count=length, offset=offset - start)
 
     def fused(self, model: Any, outside: str) -> bool:
         """Whether :meth:`correct_in_place` can serve ``model`` (a Bernstein
@@ -534,7 +566,7 @@ class LasPassWriter(Writer):
         raw: LasRaw = chunk.raw
         src = self.src
         L = src.record_length
-        flags = model.correct_records(
+        flags, lo, hi = model.correct_records(
             raw.records, L, src.scales, src.offsets, self.offsets,
             outside="extrapolate" if outside == "raise" else outside, backend=backend,
             device=device)
@@ -554,18 +586,14 @@ class LasPassWriter(Writer):
                                              device=device))
             _encode(fixed, np.empty((len(sel), 3), _INT32), self.scales, self.offsets,
                     self.target)
-        raw.bounds_pending = True
+        self.lo = np.minimum(self.lo, lo)
+        self.hi = np.maximum(self.hi, hi)
         return raw, n_out
 
     def write_encoded(self, raw: LasRaw) -> None:
         L = self.src.record_length
-        if raw.bounds_pending:
-            ints = _xyz_view(raw.records, L)
-            for j in range(3):
-                col = ints[:, j]
-                self.lo[j] = min(self.lo[j], col.min())
-                self.hi[j] = max(self.hi[j], col.max())
-            raw.bounds_pending = False
+        if raw.mapped:
+            return
         if self.compressor is None:
             self.f.write(raw.records.data)
         elif self.variable:
@@ -591,6 +619,12 @@ class LasPassWriter(Writer):
 
     def _finish(self) -> None:
         src, f = self.src, self.f
+        if self.mapped:  # the records are in place: what follows them, bounds (and offsets)
+            f.seek(0, 2)
+            with open(src.path, "rb") as fin:
+                copy_range(fin, f, src.points_end, None)
+            self._patch_coordinates()
+            return
         if self.compressor is not None:
             self.compressor.done()
         f.seek(0, 2)
@@ -613,18 +647,22 @@ class LasPassWriter(Writer):
         p(104, "<B", pfb)
         p(96, "<I", self.offset_to_points)
         p(100, "<I", len(self.vlr_blocks))
-        if self.lo[0] <= self.hi[0]:
-            mins = self.lo * self.scales + self.offsets
-            maxs = self.hi * self.scales + self.offsets
-            p(179, "<6d", maxs[0], mins[0], maxs[1], mins[1], maxs[2], mins[2])
-        if self.offsets is not src.offsets:
-            p(155, "<3d", *self.offsets)
+        self._patch_coordinates()
         if src.version[1] >= 3 and src.waveform_start >= src.offset_to_points and \
                 not src.external_waveform and src.waveform_start:
             p(227, "<Q", src.waveform_start + shift)
         if src.version[1] >= 4:
             p(235, "<Q", new_evlr_start if kept else 0)
             p(243, "<I", len(kept))
+
+    def _patch_coordinates(self) -> None:
+        """The header's bounds (of the written integers) and, when new, its offsets."""
+        if self.lo[0] <= self.hi[0]:
+            mins = self.lo * self.scales + self.offsets
+            maxs = self.hi * self.scales + self.offsets
+            self._patch(179, "<6d", maxs[0], mins[0], maxs[1], mins[1], maxs[2], mins[2])
+        if self.offsets is not self.src.offsets:
+            self._patch(155, "<3d", *self.offsets)
 
     def _patch(self, offset: int, fmt: str, *values: Any) -> None:
         self.f.seek(offset)

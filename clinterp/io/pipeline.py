@@ -545,7 +545,8 @@ def _run(model: Any, src: Path, src_fmt: str, out: Path, out_fmt: str, same: boo
     try:
         atom.create()
         if src_fmt == out_fmt:
-            writer = reader.passthrough_writer(atom.tmp, out, **options)
+            extra = {"mapped": True} if src_fmt == "las" and _has_record_kernel(model) else {}
+            writer = reader.passthrough_writer(atom.tmp, out, **options, **extra)
         else:
             writer = _new_writer(out_fmt, atom.tmp, reader.n, reader.dtype, out,
                                  **{k: v for k, v in options.items() if k == "offsets"})
@@ -556,7 +557,13 @@ def _run(model: Any, src: Path, src_fmt: str, out: Path, out_fmt: str, same: boo
             tqdm = optional("tqdm").tqdm
             total = reader.n if src_fmt != "text" else None
             bar = tqdm(total=total, unit="pt", unit_scale=True, desc=src.name, file=sys.stderr)
-        chunks: Iterator[Chunk] = reader.raw_chunks(int(chunk))
+        fused_ok = getattr(writer, "fused", None)
+        fused = bool(fused_ok is not None and fused_ok(model, outside))
+        chunks: Iterator[Chunk]
+        if fused and getattr(writer, "mapped", False):
+            chunks = writer.mapped_chunks(int(chunk))  # type: ignore[attr-defined]
+        else:
+            chunks = reader.raw_chunks(int(chunk))
         sink: _WriterThread | _SerialWriter
         if pipeline:
             bg = _Background(chunks, stop, "clinterp-reader")
@@ -566,8 +573,6 @@ def _run(model: Any, src: Path, src_fmt: str, out: Path, out_fmt: str, same: boo
             stages.append(sink)
         else:
             sink = _SerialWriter(writer)
-        fused = getattr(writer, "fused", None)
-        fused = bool(fused is not None and fused(model, outside))
         for c in chunks:
             t1 = time.perf_counter()
             try:
@@ -637,6 +642,11 @@ def _run(model: Any, src: Path, src_fmt: str, out: Path, out_fmt: str, same: boo
         bytes_in=src.stat().st_size,
         bytes_out=out.stat().st_size,
     )
+
+
+def _has_record_kernel(model: Any) -> bool:
+    return callable(getattr(model, "correct_records", None)) and \
+        getattr(model, "basis", None) == "bernstein"
 
 
 def _join(stages: list[Any]) -> None:

@@ -265,7 +265,7 @@ def tensor_bernstein_records(
     c: ArrayLike, lo: ArrayLike, hi: ArrayLike, records: np.ndarray, record_length: int,
     scales: ArrayLike, offsets: ArrayLike, out_scales: ArrayLike, out_offsets: ArrayLike,
     outside: str = "extrapolate",
-) -> np.ndarray:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A 3-D -> 3-D tensor Bernstein polynomial applied in place to packed LAS point records.
 
     Every record starts with the int32 fields X, Y, Z; the point is
@@ -291,8 +291,10 @@ def tensor_bernstein_records(
 
     Returns
     -------
-    ndarray of uint8, shape (n,)
+    flags : ndarray of uint8, shape (n,)
         Per point: :data:`RECORD_OUTSIDE` (outside the box) | :data:`RECORD_OVERFLOW` (kept).
+    lo, hi : ndarray of int64, shape (3,)
+        Minimum and maximum of the integers stored (``2**31 - 1`` and ``-2**31`` when none was).
     """
     rec, L, conv = check_records(records, record_length, scales, offsets, out_scales,
                                  out_offsets)
@@ -310,7 +312,10 @@ def tensor_bernstein_records(
     ints[ok] = r[ok].astype(np.int32)
     flags = outside_mask(x, lo, hi).astype(np.uint8) * RECORD_OUTSIDE
     flags |= bad.astype(np.uint8) * RECORD_OVERFLOW
-    return flags
+    if ok.any():
+        stored = r[ok]
+        return flags, stored.min(axis=0).astype(np.int64), stored.max(axis=0).astype(np.int64)
+    return flags, np.full(3, 2**31 - 1, np.int64), np.full(3, -(2**31), np.int64)
 
 
 def tensor_bspline_evaluate(
