@@ -314,7 +314,12 @@ kernel void tensor_bernstein_records(const int n, global uchar *restrict rec,
                 | (r < (vec_t)(-2147483648.0)) | (r > (vec_t)2147483647.0);
             VSTORE(r, 0, q_[v]);
         }
-        VSTORE(CONVERT_FLAG((out_m & (mask_t)(1)) | (bad & (mask_t)(2))), 0, f_);
+        /* the masks converted apart and normalised per lane (Oclgrind gives 255 for
+         * convert_uchar(mask & 1) of a true lane) */
+        uchar fb_[LANES];
+        VSTORE(CONVERT_FLAG(out_m & (mask_t)(1)), 0, f_);
+        VSTORE(CONVERT_FLAG(bad & (mask_t)(1)), 0, fb_);
+        for (int l = 0; l < LANES; ++l) f_[l] = (uchar)((f_[l] ? 1 : 0) | (fb_[l] ? 2 : 0));
         int mn[NV], mx[NV];
         for (int v = 0; v < NV; ++v) { mn[v] = INT_MAX; mx[v] = INT_MIN; }
         for (int l = 0; l < m; ++l) {

@@ -153,3 +153,20 @@ def test_las_record_kernel_errors(tmp_path: Path, model) -> None:
                                                           r"fit the file's int32"):
         cio.correct_file(far, src, tmp_path / "o.las", chunk=500)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["in.las"]
+
+
+@pytest.mark.kernel
+@pytest.mark.parametrize("chunk", [1, 100, 4096])
+def test_record_kernel_chunks_do_not_change_results(chunk: int) -> None:
+    """Per-item bound rows and in-place records across launch chunks (rounded to whole items)."""
+    n, L = size(5000, 700), 26
+    c = RNG.standard_normal((4, 4, 4, 3)) + 100.0
+    sc = np.full(3, 0.01)
+    a = _records(n, L, 0.01)
+    b = a.copy()
+    ra = tensor_bernstein_records_cl(c, LO, HI, a, L, sc, np.zeros(3), sc, np.zeros(3))
+    rb = tensor_bernstein_records_cl(c, LO, HI, b, L, sc, np.zeros(3), sc, np.zeros(3),
+                                     chunk=chunk)
+    assert (a == b).all()
+    for x, y in zip(ra, rb):
+        np.testing.assert_array_equal(x, y)
