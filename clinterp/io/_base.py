@@ -289,6 +289,24 @@ def copy_range(fin: BinaryIO, fout: BinaryIO, start: int, stop: int | None) -> N
         left -= len(block)
 
 
+def open_output(path: Path, mode: str = "b", **kw: Any) -> Any:
+    """Open the (new, empty) temporary output ``path`` for writing, without ``O_TRUNC``.
+
+    On ext4 a file truncated on open is flushed to disk when it is closed (``auto_da_alloc``):
+    measured 80-130 ms for 300 MB, as long as the rest of a LAS correction. The temporary file
+    is empty already, so there is nothing to truncate. ``mode`` is ``"b"`` (binary, read-write)
+    or ``"t"`` (text; ``kw`` as for :func:`open`).
+    """
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o600)
+    try:
+        if os.fstat(fd).st_size:
+            os.ftruncate(fd, 0)
+        return os.fdopen(fd, "r+b" if mode == "b" else "r+", **kw)
+    except BaseException:
+        os.close(fd)
+        raise
+
+
 def check_readable(path: str | os.PathLike, name: str) -> Path:
     """``path`` as a Path, after checking it is an existing readable regular file."""
     if not isinstance(path, (str, os.PathLike)):

@@ -55,6 +55,7 @@ from ._base import (
     CoordinateOverflowError,
     Writer,
     copy_range,
+    open_output,
     optional,
 )
 
@@ -448,7 +449,7 @@ class LasPassWriter(Writer):
         # LAS -> LAS with the record kernel: copy the whole file in the kernel (as cp does) and
         # correct the copy's records where they lie, through memory-mapped windows
         self.mapped = bool(mapped and not src.compressed and not self.compress and not src.copc)
-        self.f: BinaryIO = open(path, "w+b")
+        self.f: BinaryIO = open_output(path)
         try:
             self._start(parallel)
         except BaseException:
@@ -501,7 +502,7 @@ class LasPassWriter(Writer):
                 if not (final.exists() and final.samefile(wdp)):
                     tmp = AtomicOutput.name_for(final)
                     self.companions.append((tmp, final))
-                    with open(wdp, "rb") as fi, open(tmp, "wb") as fo:
+                    with open(wdp, "rb") as fi, open_output(tmp) as fo:
                         copy_range(fi, fo, 0, None)
 
     def encode(self, chunk: Chunk, xyz: np.ndarray) -> LasRaw:
@@ -681,7 +682,8 @@ class LasWriter(Writer):
 
     def _open(self, header: Any) -> None:
         laspy = optional("laspy")
-        self.w = laspy.open(str(self.path), mode="w", header=header, do_compress=self.compress)
+        self.w = laspy.open(open_output(self.path), mode="w", header=header,
+                            do_compress=self.compress, closefd=True)
 
     def _header(self, xyz: np.ndarray | None) -> Any:
         laspy = optional("laspy")

@@ -16,7 +16,7 @@ from typing import Any, BinaryIO
 
 import numpy as np
 
-from ._base import DEFAULT_FILE_CHUNK, Chunk, CloudReader, Writer
+from ._base import DEFAULT_FILE_CHUNK, Chunk, CloudReader, Writer, open_output
 
 __all__ = ["NpyReader", "NpyWriter"]
 
@@ -77,7 +77,7 @@ class NpyWriter(Writer):
     def __init__(self, path: Path, n: int, dtype: np.dtype) -> None:
         self.companions = []
         self.dtype = np.dtype(dtype)
-        self.f: BinaryIO = open(path, "wb")
+        self.f: BinaryIO = open_output(path)
         np.lib.format.write_array_header_1_0(
             self.f,
             {"descr": np.lib.format.dtype_to_descr(self.dtype), "fortran_order": False,

@@ -21,6 +21,7 @@ from ._base import (
     Writer,
     copy_range,
     float_dtype,
+    open_output,
     optional,
     to_field,
 )
@@ -176,7 +177,7 @@ class PlyPassWriter(Writer):
     def __init__(self, src: PlyReader, path: Path) -> None:
         self.companions = []
         self.src = src
-        self.f = open(path, "wb")
+        self.f = open_output(path)
         with open(src.path, "rb") as fin:
             if src.text:
                 self.f.write(src._header)
@@ -234,7 +235,7 @@ class PlyWriter(Writer):
         self.dtype = np.dtype(dtype).newbyteorder("<")
         t = "float" if self.dtype.itemsize == 4 else "double"
         self.companions = []
-        self.f = open(path, "wb")
+        self.f = open_output(path)
         self.f.write(
             (
                 "ply\nformat binary_little_endian 1.0\ncomment written by clinterp\n"

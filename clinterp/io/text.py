@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from ._base import DEFAULT_FILE_CHUNK, Chunk, CloudReader, Writer
+from ._base import DEFAULT_FILE_CHUNK, Chunk, CloudReader, Writer, open_output
 
 __all__ = ["TextReader", "TextWriter"]
 
@@ -172,7 +172,7 @@ class TextWriter(Writer):
         dtype: Any = np.float64,
     ) -> None:
         self.companions = []
-        self.f = open(path, "w", encoding="utf-8", newline="\n")
+        self.f = open_output(path, "t", encoding="utf-8", newline="\n")
         self.sep = " " if delimiter is None else delimiter
         self.cols = cols
         self.fmt = float_formatter(dtype)
