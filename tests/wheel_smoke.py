@@ -37,6 +37,17 @@ simplex = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]])
 np.testing.assert_allclose(clinterp.barycentric_coordinates(simplex, x3),
                            clinterp.barycentric_coordinates(simplex, x3, backend="numpy"),
                            rtol=1e-12, atol=1e-12)
+# the LAS record kernel, in place on packed records
+model = clinterp.DistortionModel("bernstein", 2, ([0.0] * 3, [1.0] * 3),
+                                 rng.standard_normal((3, 3, 3, 3)) * 0.01 + 0.5)
+recs = rng.integers(0, 256, (1000, 34), dtype=np.uint8)
+recs[:, :12] = rng.integers(0, 1000, (1000, 3)).astype("<i4").view(np.uint8)
+a, b = recs.copy(), recs.copy()
+sc = np.full(3, 0.001)
+fa = model.correct_records(a, 34, sc, np.zeros(3))
+fb = model.correct_records(b, 34, sc, np.zeros(3), backend="numpy")
+assert (a == b).all() and all((u == v).all() for u, v in zip(fa, fb))
+print("DistortionModel.correct_records: opencl == numpy on 1000 records")
 out = subprocess.run([sys.executable, "-m", "clinterp", "demo", "--points", "100000"],
                      check=True, capture_output=True, text=True).stdout
 print(out)
