@@ -170,3 +170,21 @@ def test_record_kernel_chunks_do_not_change_results(chunk: int) -> None:
     assert (a == b).all()
     for x, y in zip(ra, rb):
         np.testing.assert_array_equal(x, y)
+
+
+@pytest.mark.parametrize("ext", [".las", ".laz"])
+def test_las_record_kernel_new_offset(tmp_path: Path, model, ext: str) -> None:
+    import laspy
+
+    src = make_las(tmp_path / f"in{ext}", "1.4", 6, n=3000, offsets=(0.0, 0.0, 0.0))
+    # a far translation of the fitted model: every point moves by 3000 km in x
+    shifted = model.coefficients.copy()
+    shifted[..., 0] += 3e6
+    far = clinterp.DistortionModel("bernstein", model.degree, model.box, shifted)
+    res = cio.correct_file(far, src, tmp_path / f"o{ext}", chunk=1000, new_offset=True)
+    assert res.offsets_changed
+    a, b = laspy.read(str(src)), laspy.read(str(tmp_path / f"o{ext}"))
+    assert b.header.offsets[0] == 3e6 and b.header.offsets[1] == a.header.offsets[1]
+    want = far.correct(np.stack([a.x, a.y, a.z], axis=1))
+    got = np.stack([b.x, b.y, b.z], axis=1)
+    assert np.abs(got - want).max() <= 0.0005 * (1 + 1e-6)
