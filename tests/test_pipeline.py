@@ -145,6 +145,31 @@ def test_signal_leaves_nothing(tmp_path: Path, model, sig: int, code: int) -> No
     assert list(out.iterdir()) == []
 
 
+def test_signal_stops_the_workers_and_leaves_nothing(tmp_path: Path, model) -> None:
+    """SIGTERM to the many-files command while its workers write: each worker deletes its
+    temporary file; no partial output appears (a file finished before the signal is whole)."""
+    model.save(tmp_path / "m.npz")
+    names = []
+    for i in range(2):  # text is slow to read and write: the signal arrives mid-file
+        cio.write_points(tmp_path / f"t{i}.xyz", RNG.uniform(-190, 190, (400_000, 3)))
+        names.append(str(tmp_path / f"t{i}.xyz"))
+    out = tmp_path / "out"
+    p = _run_cli("correct", "-m", str(tmp_path / "m.npz"), *names, "-O", str(out), "-j", "2",
+                 "--chunk", "20000")
+    deadline = time.monotonic() + 120
+    while not (out.exists() and len(list(out.glob(".*part*"))) >= 2):
+        assert p.poll() is None, p.communicate()
+        assert time.monotonic() < deadline
+        time.sleep(0.01)
+    p.send_signal(signal.SIGTERM)
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == 143, err
+    time.sleep(0.5)  # the workers' own clean-up
+    assert not [q.name for q in out.iterdir() if ".part" in q.name]
+    for q in out.iterdir():  # anything there was finished before the signal
+        assert len(cio.read_points(q)) == 400_000
+
+
 # ---------------------------------------------------------------------------- many files
 
 
