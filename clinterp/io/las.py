@@ -354,6 +354,12 @@ class LasReader(CloudReader):
         return LasPassWriter(self.layout, path, target, **options)
 
 
+def has_record_kernel(model: Any) -> bool:
+    """Whether ``model`` corrects LAS records in place (a Bernstein DistortionModel)."""
+    return callable(getattr(model, "correct_records", None)) and \
+        getattr(model, "basis", None) == "bernstein"
+
+
 def choose_offsets(lo: np.ndarray, hi: np.ndarray, scales: np.ndarray | None,
                    target: Path) -> np.ndarray:
     """A coordinate offset that holds ``[lo, hi]`` in int32 at ``scales``: the centre, rounded
@@ -545,9 +551,7 @@ class LasPassWriter(Writer):
         """Whether :meth:`correct_in_place` can serve ``model`` (a Bernstein
         :class:`~clinterp.DistortionModel`; not the ``"nan"`` rule, which integers cannot
         hold)."""
-        return (callable(getattr(model, "correct_records", None))
-                and getattr(model, "basis", None) == "bernstein"
-                and outside in ("extrapolate", "clamp", "raise"))
+        return has_record_kernel(model) and outside in ("extrapolate", "clamp", "raise")
 
     def correct_in_place(self, model: Any, chunk: Chunk, outside: str, backend: str,
                          device: Any) -> tuple[LasRaw, int]:

@@ -54,7 +54,7 @@ from ._base import (
     optional,
     same_file,
 )
-from .las import LasReader, LasWriter, choose_offsets
+from .las import LasReader, LasWriter, choose_offsets, has_record_kernel
 from .npy import NpyReader, NpyWriter
 from .ply import PlyReader, PlyWriter
 from .text import TextReader, TextWriter
@@ -545,7 +545,7 @@ def _run(model: Any, src: Path, src_fmt: str, out: Path, out_fmt: str, same: boo
     try:
         atom.create()
         if src_fmt == out_fmt:
-            extra = {"mapped": True} if src_fmt == "las" and _has_record_kernel(model) else {}
+            extra = {"mapped": True} if src_fmt == "las" and has_record_kernel(model) else {}
             writer = reader.passthrough_writer(atom.tmp, out, **options, **extra)
         else:
             writer = _new_writer(out_fmt, atom.tmp, reader.n, reader.dtype, out,
@@ -642,11 +642,6 @@ def _run(model: Any, src: Path, src_fmt: str, out: Path, out_fmt: str, same: boo
         bytes_in=src.stat().st_size,
         bytes_out=out.stat().st_size,
     )
-
-
-def _has_record_kernel(model: Any) -> bool:
-    return callable(getattr(model, "correct_records", None)) and \
-        getattr(model, "basis", None) == "bernstein"
 
 
 def _join(stages: list[Any]) -> None:
