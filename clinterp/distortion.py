@@ -1,10 +1,19 @@
-"""3-D distortion correction: fit a tensor-product polynomial measured → truth, apply, store.
+"""3-D distortion correction: fit a tensor-product displacement field measured → truth, apply it.
 
-The cookbook's calibration example: scale the measured points to a box (:func:`scale_to_box`),
-fit ``p = sum_{ijk} c_{ijk} B_i(u_x) B_j(u_y) B_k(u_z)`` by least squares to the known truth,
-and correct new measurements with the same box. The box is part of the model (ERRATA 7) and is
-saved with the coefficients in a versioned, pickle-free model file (:meth:`DistortionModel.save`,
-:func:`load_model`).
+The cookbook's calibration example, as a displacement field: the measured points are scaled to
+a box (:func:`scale_to_box`), ``D(x) = truth - measured`` is fitted by least squares as
+``D = sum_{ijk} c_{ijk} B_i(u_x) B_j(u_y) B_k(u_z)`` (Bernstein or B-spline bases), and a new
+measurement is corrected to ``x + D(x)``. Both the fit and the correction take coordinates
+relative to the box (in float64, or in float32 from the box corner split into two float32
+numbers), so float32 point clouds at georeferenced coordinates (UTM: 5e5, 5e6 m) are corrected
+to within an ulp of the float64 answer: the rounding error of float32 arithmetic lands on the
+displacement (millimetres), not on the coordinates (kilometres).
+
+The box is part of the model (ERRATA 7) and is saved with the coefficients in a versioned,
+pickle-free model file (:meth:`DistortionModel.save`, :func:`load_model`). Format 1 files (whose
+coefficients were the corrected positions themselves) still load: they are converted to the
+equivalent displacement field (the identity is a polynomial of degree 1 in either basis) and
+give the same answers.
 """
 
 from __future__ import annotations
@@ -39,7 +48,10 @@ from .reference.tensor import outside_mask, raise_if_outside
 __all__ = ["DistortionModel", "FitStats", "fit_distortion", "load_model", "scale_to_box"]
 
 FORMAT_NAME = "clinterp-distortion-model"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+#: format versions :func:`load_model` reads (1: absolute coefficients, converted on load)
+READABLE_VERSIONS = (1, 2)
+_CLAMP_RULES = ("displacement", "point")
 _BASES = ("bernstein", "bspline")
 #: default number of interior knots per axis for ``basis="bspline"``
 DEFAULT_N_KNOTS = 2
@@ -197,7 +209,7 @@ def _expected_coef_shape(
 
 
 class DistortionModel:
-    """A fitted 3-D distortion correction ``measured -> truth``.
+    """A fitted 3-D distortion correction ``measured -> truth``: ``x + D(x)``.
 
     Usually made by :func:`fit_distortion` or :func:`load_model`; the constructor validates a
     complete description.
@@ -212,16 +224,38 @@ class DistortionModel:
         ``(lo, hi)``, each of shape (3,), ``lo < hi``: the box the measured points are scaled
         to (ERRATA 7: stored with the coefficients).
     coefficients : array_like, shape (m_x, m_y, m_z, 3)
-        Coefficients; ``m_a = degree_a + 1`` (Bernstein) or ``len(knots[a]) - degree_a - 1``.
+        Coefficients of the displacement ``D = truth - measured`` (or, with
+        ``field="absolute"``, of the corrected position itself); ``m_a = degree_a + 1``
+        (Bernstein) or ``len(knots[a]) - degree_a - 1``.
     knots : tuple of 3 array_like, optional
         ``bspline`` only: knot vectors per axis in measured coordinates (standard convention).
     stats : FitStats, optional
         Diagnostics of the fit.
+    field : {"displacement", "absolute"}
+        What ``coefficients`` describe. ``"absolute"`` (the meaning in format-1 model files)
+        is converted here to the equivalent displacement, exactly up to rounding: the identity
+        is subtracted as the degree-1 polynomial it is (an axis of degree 0 is first raised
+        to degree 1, which changes ``degree``).
+    clamp_rule : {"displacement", "point"}, optional
+        What ``outside="clamp"`` means: hold the displacement at its value on the nearest
+        point of the box, ``x + D(clamp(x))`` (default), or correct the clamped point,
+        ``clamp(x) + D(clamp(x))`` (the rule of format-1 files, the default for
+        ``field="absolute"``).
 
     Attributes
     ----------
-    basis, degree, box, knots, coefficients, stats
-        As given (``box`` as a pair of float64 arrays, ``coefficients`` float64, read-only).
+    basis, degree, box, knots, coefficients, stats, clamp_rule
+        As given (``box`` as a pair of float64 arrays, ``coefficients`` the displacement's,
+        float64, read-only).
+
+    Notes
+    -----
+    **Precision.** float64 points are corrected in float64. float32 points are corrected in
+    float32 with the local coordinate taken from the box corner in two float32 parts (exact to
+    an ulp of ``x - lo``), so the result is within one ulp of the float64 correction rounded to
+    float32, at any offset of the box from the origin; where a coordinate is so close to 0 that
+    its ulp is below the float32 error of ``D`` itself, within ``ulp/2 + 8 * eps32 * max|D|``
+    (``eps32 = 2**-23``; tested at offsets 0, 5e5 and 5e6 m, boxes of 1 m to 1 km).
     """
 
     def __init__(
@@ -232,9 +266,18 @@ class DistortionModel:
         coefficients: ArrayLike,
         knots: Sequence[ArrayLike] | None = None,
         stats: FitStats | None = None,
+        *,
+        field: str = "displacement",
+        clamp_rule: str | None = None,
     ) -> None:
         if basis not in _BASES:
             raise ValueError(f"basis must be one of {_BASES}, got {basis!r}")
+        if field not in ("displacement", "absolute"):
+            raise ValueError(f"field must be 'displacement' or 'absolute', got {field!r}")
+        if clamp_rule is None:
+            clamp_rule = "point" if field == "absolute" else "displacement"
+        if clamp_rule not in _CLAMP_RULES:
+            raise ValueError(f"clamp_rule must be one of {_CLAMP_RULES}, got {clamp_rule!r}")
         self.basis = basis
         self.degree = _degree3(degree)
         self.box = _box_pair(box)
@@ -256,35 +299,43 @@ class DistortionModel:
                 f"coefficients must have shape {want} for basis={basis!r}, degree "
                 f"{self.degree}, got shape {c.shape}"
             )
+        if field == "absolute":
+            self.degree, c, self.knots = _absolute_to_displacement(
+                basis, self.degree, self.box, c, self.knots)
         self.coefficients = np.array(c, dtype=np.float64, order="C")
         self.coefficients.flags.writeable = False
         if stats is not None and not isinstance(stats, FitStats):
             raise TypeError(f"stats must be a FitStats, got {type(stats).__name__}")
         self.stats = stats
-        self._evaluators: dict[str, Any] = {}
+        self.clamp_rule = clamp_rule
+        self._splines: dict[str, Any] = {}
 
     @property
-    def evaluator(self) -> Any:
-        """The float64 :class:`~clinterp.TensorBernstein` / :class:`~clinterp.TensorBSpline`."""
-        return self._evaluator_for(np.dtype(np.float64))
+    def displacement(self) -> Any:
+        """The displacement field ``D`` in measured coordinates, float64: a
+        :class:`~clinterp.TensorBernstein` on the box, or a :class:`~clinterp.TensorBSpline`
+        on the knots (``correct(x) == x + displacement(x)`` inside the box)."""
+        if self.basis == "bernstein":
+            from .tensor import TensorBernstein
 
-    def _evaluator_for(self, dtype: np.dtype) -> Any:
-        """Evaluator with the coefficients in ``dtype`` (float32 points are corrected in
-        float32, as every clinterp evaluator does), built once per dtype."""
+            return TensorBernstein(self.coefficients, lo=self.box[0], hi=self.box[1], ndim=3)
+        from .tensor import TensorBSpline
+
+        assert self.knots is not None
+        return TensorBSpline(self.knots, self.coefficients, self.degree)
+
+    def _local_spline(self, dtype: np.dtype) -> Any:
+        """The B-spline displacement on knots relative to the box corner (``t - lo``, taken
+        in float64), coefficients in ``dtype``, built once per dtype."""
         key = np.dtype(dtype).name
-        ev = self._evaluators.get(key)
+        ev = self._splines.get(key)
         if ev is None:
-            c = self.coefficients.astype(dtype)
-            if self.basis == "bernstein":
-                from .tensor import TensorBernstein
+            from .tensor import TensorBSpline
 
-                ev = TensorBernstein(c, lo=self.box[0], hi=self.box[1], ndim=3)
-            else:
-                from .tensor import TensorBSpline
-
-                assert self.knots is not None
-                ev = TensorBSpline(self.knots, c, self.degree)
-            self._evaluators[key] = ev
+            assert self.knots is not None
+            local = tuple(t - self.box[0][a] for a, t in enumerate(self.knots))
+            ev = TensorBSpline(local, self.coefficients.astype(dtype), self.degree)
+            self._splines[key] = ev
         return ev
 
     def correct(
@@ -297,7 +348,7 @@ class DistortionModel:
         device: Any = None,
         chunk: int | None = None,
     ) -> np.ndarray | tuple[np.ndarray, int]:
-        """Correct measured points.
+        """Correct measured points: ``x + D(x)``.
 
         Parameters
         ----------
@@ -305,7 +356,8 @@ class DistortionModel:
             Measured points.
         outside : {"extrapolate", "clamp", "nan", "raise"}
             Points outside the model's (closed) box: extend the polynomial / end spline pieces,
-            clamp the point to the box, give NaN, or raise
+            hold the displacement at its value on the nearest point of the box (or, for
+            ``clamp_rule="point"``, correct the clamped point), give NaN, or raise
             :class:`~clinterp.errors.OutsideDomainError` before any work.
         return_outside : bool
             Also return the number of points outside the box.
@@ -319,9 +371,9 @@ class DistortionModel:
         Returns
         -------
         ndarray, shape (..., 3)
-            Corrected points: float32 for float32 input (computed in float32 with the
-            coefficients rounded to float32), else float64. With ``return_outside``,
-            ``(points, n_outside)``.
+            Corrected points, in the points' dtype: float32 for float32 input (within one ulp
+            of the float64 correction rounded to float32, see the class notes), else float64.
+            With ``return_outside``, ``(points, n_outside)``.
         """
         p = as_real_array(points, "points", min_ndim=1)
         if p.shape[-1] != 3:
@@ -332,29 +384,57 @@ class DistortionModel:
             raise TypeError(f"return_outside must be a bool, got {return_outside!r}")
         lead = p.shape[:-1]
         flat = p.reshape(-1, 3)
-        ev = self._evaluator_for(flat.dtype)
+        lo, hi = self.box
+        point_rule = self.clamp_rule == "point"
         if self.basis == "bernstein":
-            res = ev(flat, outside=outside, return_outside=bool(return_outside),
-                     backend=backend, device=device, chunk=chunk)
-            vals, n_out = res if return_outside else (res, 0)
+            if backend == "numpy":
+                from .reference.tensor import tensor_bernstein_correct
+
+                vals = tensor_bernstein_correct(self.coefficients, lo, hi, flat, outside,
+                                                point_rule)
+                n_out = (int(np.count_nonzero(outside_mask(flat.astype(np.float64), lo, hi)))
+                         if return_outside else 0)
+            else:
+                from .tensor import _bernstein_cl, _check_chunk
+
+                stats: dict | None = {} if return_outside else None
+                vals = _bernstein_cl(self.coefficients, lo, hi, flat, outside, device,
+                                     _check_chunk(chunk), stats, disp=True,
+                                     clamp_point=point_rule)
+                n_out = stats["n_outside"] if stats is not None else 0
         else:
-            lo, hi = self.box
-            if outside == "raise":
-                raise_if_outside(flat, lo, hi)
-            mask = outside_mask(flat, lo, hi)
-            n_out = int(np.count_nonzero(mask))
-            if outside == "clamp" and n_out:
-                flat = np.clip(flat, lo.astype(flat.dtype), hi.astype(flat.dtype))
-            vals = ev(flat, extrapolate=True, backend=backend, device=device, chunk=chunk)
-            if outside == "nan" and n_out:
-                vals = np.array(vals, copy=True)
-                vals[mask] = np.nan
+            vals, n_out = self._correct_bspline(flat, outside, backend, device, chunk)
         vals = np.asarray(vals).reshape((*lead, 3))
         if return_outside:
             return vals, int(n_out)
         return vals
 
     __call__ = correct
+
+    def _correct_bspline(self, flat: np.ndarray, outside: str, backend: str, device: Any,
+                         chunk: int | None) -> tuple[np.ndarray, int]:
+        """``x + D(x)`` for the B-spline basis: the local coordinate and the sum in float64 on
+        the host, ``D`` in the points' dtype (kernel or reference)."""
+        dt = result_dtype(flat)
+        lo, hi = self.box
+        x64 = flat.astype(np.float64)
+        if outside == "raise":
+            raise_if_outside(x64, lo, hi)
+        xl = x64 - lo
+        w = hi - lo
+        mask = ((xl < 0) | (xl > w)).any(axis=1)
+        n_out = int(np.count_nonzero(mask))
+        base = x64
+        if outside == "clamp" and n_out:
+            xl = np.clip(xl, 0.0, w)
+            if self.clamp_rule == "point":
+                base = np.clip(x64, lo, hi)
+        d = self._local_spline(dt)(xl.astype(dt), extrapolate=True, backend=backend,
+                                   device=device, chunk=chunk)
+        vals = (base + d).astype(dt)
+        if outside == "nan" and n_out:
+            vals[mask] = np.nan
+        return vals, n_out
 
     def correct_records(
         self,
@@ -409,13 +489,15 @@ class DistortionModel:
         oo = offsets if out_offsets is None else out_offsets
         args = (self.coefficients, self.box[0], self.box[1], records, record_length, scales,
                 offsets, scales, oo, outside)
+        point = self.clamp_rule == "point"
         if backend == "numpy":
             from .reference.tensor import tensor_bernstein_records
 
-            return tensor_bernstein_records(*args)
+            return tensor_bernstein_records(*args, displacement=True, clamp_point=point)
         from .tensor import tensor_bernstein_records_cl
 
-        return tensor_bernstein_records_cl(*args, device=device, chunk=chunk)
+        return tensor_bernstein_records_cl(*args, displacement=True, clamp_point=point,
+                                           device=device, chunk=chunk)
 
     def header(self) -> dict[str, Any]:
         """The JSON header written by :meth:`save`."""
@@ -425,6 +507,8 @@ class DistortionModel:
             "format": FORMAT_NAME,
             "format_version": FORMAT_VERSION,
             "clinterp_version": __version__,
+            "field": "displacement",
+            "clamp_rule": self.clamp_rule,
             "basis": self.basis,
             "degree": list(self.degree),
             "box": {"lo": self.box[0].tolist(), "hi": self.box[1].tolist()},
@@ -439,8 +523,9 @@ class DistortionModel:
         """Write the model to ``path`` (an ``.npz`` archive, no pickle; written atomically).
 
         The archive holds ``header`` (a JSON string: format name and version, clinterp version,
-        basis, degree, box, knots, coefficient shape and checksum, fit stats) and
-        ``coefficients``. The name is used as given (no extension is appended).
+        ``field`` ("displacement": the coefficients are those of ``D``), ``clamp_rule``, basis,
+        degree, box, knots, coefficient shape and checksum, fit stats) and ``coefficients``.
+        The name is used as given (no extension is appended).
         """
         path = Path(path)
         data = self.to_bytes()
@@ -467,7 +552,8 @@ class DistortionModel:
     def __repr__(self) -> str:
         lo, hi = self.box
         return (f"DistortionModel(basis={self.basis!r}, degree={self.degree}, "
-                f"box=({lo.tolist()}, {hi.tolist()}), coefficients{self.coefficients.shape})")
+                f"box=({lo.tolist()}, {hi.tolist()}), displacement coefficients"
+                f"{self.coefficients.shape})")
 
 
 def _sha(a: np.ndarray) -> str:
@@ -497,6 +583,42 @@ def _box_pair(box: Any) -> tuple[np.ndarray, np.ndarray]:
     return lo.copy(), hi.copy()
 
 
+def _absolute_to_displacement(
+    basis: str, degree: tuple[int, int, int], box: tuple[np.ndarray, np.ndarray],
+    c: np.ndarray, knots: tuple[np.ndarray, ...] | None,
+) -> tuple[tuple[int, int, int], np.ndarray, tuple[np.ndarray, ...] | None]:
+    """Coefficients of ``P(x) - x`` from those of ``P``, in the same basis.
+
+    The identity's coefficients on axis ``a`` are the Greville abscissae: ``lo + (hi - lo) i/d``
+    for Bernstein (degree elevation and the linear precision of the basis), the knot averages
+    ``(t[i+1] + ... + t[i+k]) / k`` for B-splines. An axis of degree 0 cannot hold ``x``: it
+    is raised to degree 1 first (Bernstein: the constant repeated; B-spline: every knot
+    doubled, each piece's constant on its two hat functions), which leaves ``P`` unchanged.
+    """
+    deg = list(degree)
+    c = np.array(c, dtype=np.float64)
+    kn = None if knots is None else list(knots)
+    for a in range(3):
+        if deg[a] == 0:
+            c = np.repeat(c, 2, axis=a)
+            if kn is not None:
+                kn[a] = np.repeat(kn[a], 2)
+            deg[a] = 1
+    lo, hi = box
+    for a in range(3):
+        if basis == "bernstein":
+            g = lo[a] + (hi[a] - lo[a]) * (np.arange(deg[a] + 1) / deg[a])
+        else:
+            assert kn is not None
+            t, k = kn[a], deg[a]
+            g = np.array([t[i + 1 : i + k + 1].sum() / k for i in range(t.size - k - 1)])
+        shape = [1, 1, 1]
+        shape[a] = g.size
+        c[..., a] -= g.reshape(shape)
+    d3 = (deg[0], deg[1], deg[2])
+    return d3, c, None if kn is None else tuple(kn)
+
+
 # --------------------------------------------------------------------------------------------
 # fitting
 # --------------------------------------------------------------------------------------------
@@ -513,6 +635,11 @@ def fit_distortion(
     n_knots: int | tuple[int, int, int] | None = None,
 ) -> DistortionModel:
     """Fit a distortion correction mapping measured points to their known truth.
+
+    The model is the displacement ``D(x) = truth - measured`` as a tensor polynomial of the
+    measured point, fitted on coordinates relative to the box corner (subtracted in float64,
+    so a box at UTM coordinates is fitted as well as one at the origin); it corrects a point
+    to ``x + D(x)``.
 
     Parameters
     ----------
@@ -587,11 +714,14 @@ def fit_distortion(
                       for a in range(3))
     elif n_knots is not None:
         raise ValueError("n_knots is only used with basis='bspline'")
-    fit = tensor_fit(m, tr, deg, basis=basis, lo=lo, hi=hi, t=knots,
+    # the displacement, fitted on coordinates relative to the box corner (float64)
+    w = hi - lo
+    local = None if knots is None else tuple(t - lo[a] for a, t in enumerate(knots))
+    fit = tensor_fit(m - lo, tr - m, deg, basis=basis, lo=np.zeros(3), hi=w, t=local,
                      what=f"distortion fit ({basis}, degree {deg})")
     assert fit.fitted is not None
     before = FitStats.residual_summary(tr - m)
-    after = FitStats.residual_summary(tr - fit.fitted)
+    after = FitStats.residual_summary((tr - m) - fit.fitted)
     stats = FitStats(
         n_samples=fit.info.n_samples,
         n_coefficients=fit.info.n_coefficients,
@@ -641,6 +771,14 @@ def load_model(path: str | os.PathLike[str] | bytes) -> DistortionModel:
         The file is not a clinterp model (another npz, a text file), is truncated or corrupted,
         was written by a newer format version, or its header and arrays are inconsistent;
         ``reason`` says which.
+
+    Notes
+    -----
+    Format 2 (written since clinterp 0.2) stores the displacement field ``D``. Format 1 stored
+    the corrected position ``P(x) = x + D(x)``; such a file is converted on load
+    (``field="absolute"`` of :class:`DistortionModel`, with ``clamp_rule="point"``, its
+    meaning of ``outside="clamp"``) and corrects points as before: float64 results agree with
+    format-1 evaluation to rounding (about 1e-16 relative), float32 results are now exact.
     FileNotFoundError
         The file does not exist.
     """
@@ -703,6 +841,8 @@ def load_model(path: str | os.PathLike[str] | bytes) -> DistortionModel:
                    f"{header.get('clinterp_version')!r})")
     required = ["basis", "degree", "box", "knots", "coefficient_shape", "coefficient_dtype",
                 "coefficients_sha256", "stats", "clinterp_version"]
+    if version >= 2:
+        required += ["field", "clamp_rule"]
     missing = [k for k in required if k not in header]
     if missing:
         raise fail(f"header lacks {missing}")
@@ -722,6 +862,14 @@ def load_model(path: str | os.PathLike[str] | bytes) -> DistortionModel:
     box = header["box"]
     if not isinstance(box, dict) or set(box) != {"lo", "hi"}:
         raise fail(f"box must be an object with lo and hi, got {box!r}")
+    if version == 1:
+        field, clamp_rule = "absolute", "point"
+    else:
+        field, clamp_rule = header["field"], header["clamp_rule"]
+        if field != "displacement":
+            raise fail(f"field must be 'displacement' in format {version}, got {field!r}")
+        if clamp_rule not in _CLAMP_RULES:
+            raise fail(f"clamp_rule must be one of {_CLAMP_RULES}, got {clamp_rule!r}")
     try:
         stats = None if header["stats"] is None else FitStats.from_dict(header["stats"])
         knots = header["knots"]
@@ -729,7 +877,8 @@ def load_model(path: str | os.PathLike[str] | bytes) -> DistortionModel:
             raise ValueError(f"knots must be null or a list of 3 knot vectors, got {knots!r}")
         model = DistortionModel(
             header["basis"], _json_degree(header["degree"]), (box["lo"], box["hi"]), coef,
-            knots=None if knots is None else tuple(knots), stats=stats,
+            knots=None if knots is None else tuple(knots), stats=stats, field=field,
+            clamp_rule=clamp_rule,
         )
     except (ValueError, TypeError) as exc:
         raise fail(f"inconsistent or invalid contents: {exc}") from None

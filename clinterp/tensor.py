@@ -37,6 +37,7 @@ __all__ = [
     "MAX_KERNEL_VALUES",
     "TensorBSpline",
     "TensorBernstein",
+    "tensor_bernstein_correct_cl",
     "tensor_bernstein_evaluate_cl",
     "tensor_bspline_evaluate_cl",
 ]
@@ -123,6 +124,64 @@ def tensor_bernstein_evaluate_cl(
     return _bernstein_cl(c, lo, hi, x, outside, device, chunk, stats)
 
 
+def tensor_bernstein_correct_cl(
+    c: ArrayLike,
+    lo: ArrayLike,
+    hi: ArrayLike,
+    x: ArrayLike,
+    outside: str = "extrapolate",
+    clamp_point: bool = False,
+    *,
+    device: Any = None,
+    chunk: int | None = None,
+    stats: dict | None = None,
+) -> np.ndarray:
+    """OpenCL twin of :func:`clinterp.reference.tensor.tensor_bernstein_correct`: ``x + D(x)``.
+
+    The kernel takes the local coordinate ``x - lo`` as ``(x - o_hi) - o_lo`` with the box's
+    corner split into two numbers of the points' dtype (``o_hi = fl(lo)``,
+    ``o_lo = fl(lo - o_hi)``, computed in float64 here), so float32 points far from the origin
+    lose nothing before the displacement is evaluated; the displacement is then added to the
+    point in its own dtype.
+
+    Parameters
+    ----------
+    c, lo, hi, x, outside, clamp_point
+        As in the reference (``N = len(lo)`` must be 1 to 4, ``c.shape[N:] == (N,)``).
+    device, chunk, stats
+        As in :func:`tensor_bernstein_evaluate_cl`.
+
+    Returns
+    -------
+    ndarray
+        Shape and dtype of ``x`` (float32 stays float32).
+    """
+    lo, hi = check_box(lo, hi)
+    ndim = lo.size
+    c = _check_coefficients(c, ndim)
+    if c.shape[ndim:] != (ndim,):
+        raise ValueError(f"a displacement field in {ndim}-D needs c of shape (K_1, ..., K_N, "
+                         f"{ndim}), got {c.shape}")
+    outside = check_outside(outside)
+    x = check_points(x, ndim)
+    chunk = _check_chunk(chunk)
+    return _bernstein_cl(c, lo, hi, x, outside, device, chunk, stats, disp=True,
+                         clamp_point=bool(clamp_point))
+
+
+def displacement_box(lo: np.ndarray, hi: np.ndarray, dtype: Any) -> np.ndarray:
+    """The box table of the displacement kernels, in ``dtype``: ``o_hi, o_lo, w, lo, hi``.
+
+    ``o_hi = fl(lo)`` and ``o_lo = fl(lo - o_hi)`` split the origin so that ``(x - o_hi) - o_lo``
+    is ``x - lo`` to an ulp of the result; ``w = fl(hi - lo)``.
+    """
+    dt = np.dtype(dtype)
+    o_hi = lo.astype(dt)
+    o_lo = (lo - o_hi.astype(np.float64)).astype(dt)
+    w = (hi - lo).astype(dt)
+    return np.concatenate([o_hi, o_lo, w, lo.astype(dt), hi.astype(dt)])
+
+
 def _bernstein_cl(
     c: np.ndarray,
     lo: np.ndarray,
@@ -132,19 +191,23 @@ def _bernstein_cl(
     device: Any,
     chunk: int | None,
     stats: dict | None,
+    disp: bool = False,
+    clamp_point: bool = False,
 ) -> np.ndarray:
-    """The kernel launch of :func:`tensor_bernstein_evaluate_cl` on validated arguments."""
+    """The kernel launch of :func:`tensor_bernstein_evaluate_cl` (and of the displacement
+    twin, ``disp=True``) on validated arguments."""
     ndim = lo.size
     degrees = tuple(s - 1 for s in c.shape[:ndim])
     vshape = c.shape[ndim:]
     nv = int(np.prod(vshape, dtype=np.int64))
     _check_kernel_shape(ndim, degrees)
-    dtype = result_dtype(x, c)
+    # a displacement is added to the points in their dtype (float32 stays float32)
+    dtype = result_dtype(x) if disp else result_dtype(x, c)
     rt = engine.get_runtime(device)
     rt.check_dtype(dtype)
     xf = x.reshape(-1, ndim).astype(dtype, copy=False)
     if outside == "raise":
-        raise_if_outside(xf, lo, hi)
+        raise_if_outside(xf.astype(np.float64) if disp else xf, lo, hi)
         outside = "extrapolate"
     count = stats is not None
     n = xf.shape[0]
@@ -156,11 +219,12 @@ def _bernstein_cl(
             assert stats is not None
             stats["n_outside"] = int(np.count_nonzero(outside_mask(xf, lo, hi)))
         return np.empty((*x.shape[:-1], *vshape), dtype=dtype)
-    box = np.concatenate([lo, hi]).astype(dtype)
+    box = displacement_box(lo, hi, dtype) if disp else np.concatenate([lo, hi]).astype(dtype)
     cf = c.astype(dtype, copy=False).reshape(-1, nv)
     parts = []
-    for g, (v0, v1) in enumerate(_value_groups(nv, cf.shape[0])):
-        defines = {"KIND": 0, "NDIM": ndim, "NV": v1 - v0}
+    groups = [(0, nv)] if disp else _value_groups(nv, cf.shape[0])
+    for g, (v0, v1) in enumerate(groups):
+        defines = {"KIND": 0, "NDIM": ndim, "NV": v1 - v0, "DISP": int(disp)}
         for a, d in enumerate(degrees):
             defines[f"D{a}"] = d
         prog = rt.program("tensor", dtype, defines)
@@ -170,7 +234,8 @@ def _bernstein_cl(
         res = engine.launch(
             rt, prog, "tensor_bernstein", n=n, inputs=[xf], outputs=outputs,
             consts=[np.ascontiguousarray(cf[:, v0:v1]).reshape(-1), box],
-            scalars=[np.int32(engine.OUTSIDE_CODES[outside]), np.int32(count and g == 0)],
+            scalars=[np.int32(engine.OUTSIDE_CODES[outside]), np.int32(count and g == 0),
+                     np.int32(clamp_point)],
             chunk=chunk, points_per_item=lanes, local_size=_LOCAL_SIZE, stats=part_stats,
         )
         _merge_stats(stats, part_stats)
@@ -194,6 +259,8 @@ def tensor_bernstein_records_cl(
     out_offsets: ArrayLike,
     outside: str = "extrapolate",
     *,
+    displacement: bool = False,
+    clamp_point: bool = False,
     device: Any = None,
     chunk: int | None = None,
     stats: dict | None = None,
@@ -208,6 +275,8 @@ def tensor_bernstein_records_cl(
     ----------
     c, lo, hi, records, record_length, scales, offsets, out_scales, out_offsets, outside
         As in the reference (3-D -> 3-D, degrees up to :data:`MAX_KERNEL_DEGREE`).
+    displacement, clamp_point
+        As in the reference.
     device, chunk, stats
         As in :func:`tensor_bernstein_evaluate_cl`.
 
@@ -233,15 +302,18 @@ def tensor_bernstein_records_cl(
     dtype = np.dtype(np.float64)
     rt.check_dtype(dtype)
     defines = {"KIND": 2, "NDIM": 3, "NV": 3, "D0": degrees[0], "D1": degrees[1],
-               "D2": degrees[2]}
+               "D2": degrees[2], "DISP": int(bool(displacement))}
+    box = (displacement_box(lo, hi, dtype) if displacement
+           else np.concatenate([lo, hi]).astype(np.float64))
     prog = rt.program("tensor", dtype, defines)
     n = rec.shape[0]
     flags, bounds = engine.launch(
         rt, prog, "tensor_bernstein_records", n=n, inouts=[rec],
         outputs=[((), np.uint8), ((6,), np.int32, "item")],
         consts=[np.ascontiguousarray(c, np.float64).reshape(-1),
-                np.concatenate([lo, hi]).astype(np.float64), conv],
-        scalars=[np.int32(engine.OUTSIDE_CODES[outside]), np.int32(1), np.int32(L)],
+                box, conv],
+        scalars=[np.int32(engine.OUTSIDE_CODES[outside]), np.int32(1),
+                 np.int32(bool(clamp_point)), np.int32(L)],
         chunk=chunk, points_per_item=8, local_size=_LOCAL_SIZE, stats=stats,
     )
     if n == 0:

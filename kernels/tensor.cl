@@ -145,6 +145,37 @@ typedef struct __attribute__((packed)) {
 #define X_ARGS global const real_t *restrict x
 
 
+#ifndef DISP
+#define DISP 0 /* 1: the polynomial is a displacement D, the result is x + D (NV == NDIM) */
+#endif
+
+#if DISP
+#if NV != NDIM
+#error "DISP needs NV == NDIM"
+#endif
+/* one axis of a displacement field: the local coordinate xl = x - origin, computed as
+ * (x - o_hi) - o_lo from the origin split into two reals (o_lo = 0 in double), so that it is
+ * accurate to an ulp of xl (not of x) before any other arithmetic; u = xl / w, the outside
+ * flag (xl < 0 or xl > w), the clamp rule. The result adds D to base = x, or, under
+ * clamp_point (models of format 1), to the point clamped to the box (lo_d, hi_d).
+ * box: o_hi[NDIM], o_lo[NDIM], w[NDIM], lo_d[NDIM], hi_d[NDIM]. */
+#define AXIS(a, xv)                                                                 \
+    {                                                                               \
+        const vec_t xa_ = (xv);                                                     \
+        const vec_t xl_ = (xa_ - (vec_t)box[a]) - (vec_t)box[NDIM + a];             \
+        const real_t w_ = box[2 * NDIM + a];                                        \
+        const mask_t below_ = xl_ < (vec_t)(REAL(0)), above_ = xl_ > (vec_t)w_;     \
+        out_m = out_m | below_ | above_;                                            \
+        u[a] = xl_ / (vec_t)w_;                                                     \
+        xb_[a] = xa_;                                                              \
+        if (outside == OUTSIDE_CLAMP) {                                             \
+            u[a] = below_ ? (vec_t)(REAL(0)) : (above_ ? (vec_t)(REAL(1)) : u[a]);  \
+            if (clamp_point)                                                        \
+                xb_[a] = below_ ? (vec_t)box[3 * NDIM + a]                         \
+                        : (above_ ? (vec_t)box[4 * NDIM + a] : xa_);                \
+        }                                                                           \
+    }
+#else
 /* one axis: u = (x - lo) / (hi - lo), the outside flag (x < lo or x > hi), the clamp rule */
 #define AXIS(a, xv)                                                                 \
     {                                                                               \
@@ -156,6 +187,7 @@ typedef struct __attribute__((packed)) {
             u[a] = u[a] < (vec_t)(REAL(0)) ? (vec_t)(REAL(0))                       \
                  : (u[a] > (vec_t)(REAL(1)) ? (vec_t)(REAL(1)) : u[a]);            \
     }
+#endif
 
 #if KIND == 2
 #if NDIM != 3 || NV != 3 || !REAL_IS_DOUBLE
@@ -175,7 +207,7 @@ typedef struct __attribute__((packed)) {
 kernel void tensor_bernstein(const int n, X_ARGS, global real_t *restrict out,
                              global uchar *restrict flags, global const real_t *restrict coef,
                              global const real_t *restrict box, const int outside,
-                             const int count)
+                             const int count, const int clamp_point)
 #else
 /* tensor_bernstein_records: the same polynomial on the X/Y/Z fields of packed LAS records,
  * updated in place. x = X * scale + offset (xf[0..2], xf[3..5]); the result y is stored as
@@ -190,7 +222,7 @@ kernel void tensor_bernstein_records(const int n, global uchar *restrict rec,
                                      global const real_t *restrict coef,
                                      global const real_t *restrict box,
                                      global const real_t *restrict xf, const int outside,
-                                     const int count, const int reclen)
+                                     const int count, const int clamp_point, const int reclen)
 #endif
 {
     const int base = (int)get_global_id(0) * LANES;
@@ -241,6 +273,9 @@ kernel void tensor_bernstein_records(const int n, global uchar *restrict rec,
     /* ---- scale to the box, outside rule, 1-D bases ---- */
     mask_t out_m = (mask_t)(0);
     vec_t u[NDIM];
+#if DISP
+    vec_t xb_[NDIM];
+#endif
     AXIS(0, xs[0]);
     vec_t b0[K0];
     BERNSTEIN(b0, D0, u[0]);
@@ -300,6 +335,9 @@ kernel void tensor_bernstein_records(const int n, global uchar *restrict rec,
 
     if (outside == OUTSIDE_NAN)
         UNROLL for (int v = 0; v < NV; ++v) acc0[v] = out_m ? (vec_t)(REAL_NAN) : acc0[v];
+#if DISP
+    UNROLL for (int v = 0; v < NV; ++v) acc0[v] = xb_[v] + acc0[v];
+#endif
 
 #if KIND == 2
     {

@@ -56,20 +56,14 @@ GROWTH["barycentric_coords"] = lambda n: 0.5 * (n + 3) + 1.0
 # (2n+4) u sum_r S_r |A_r| = (n+2) eps (+ 1 slack). Scale: max over points and components of
 # sum_r S_r |A_r|.
 GROWTH["barycentric_interp"] = lambda n: n + 3.0
-# Distortion correction in float32 (DistortionModel.correct -> kernels/tensor.cl), 3 axes, degree d
-# (the largest), against the float64 evaluation at the same float32 points; u = eps/2.
-# (1) the coefficients rounded to float32: u max|c| (basis non-negative, summing to 1 in the box).
-# (2) per axis the basis values, by the Bernstein triangle or Cox-de Boor (whose knot differences
-#     add 2d): <= 5d roundings relative, then the (d+1)-term contraction of that axis <= d+1, all
-#     on sums of non-negative terms: (6d+1) u max|c| per axis.
-# (3) the coordinate in units of the span h (h = hi - lo for Bernstein, the knot spacing for
-#     B-splines): (x - lo) / (hi - lo) or x - t_j with lo, hi, t_j rounded to float32 carries
-#     |du| <= (2R + 2) eps, R = max(|lo|, |hi|) / h; the derivative in those units is bounded by
-#     2d max|c| (differences of coefficients; for clamped uniform knots t_{i+k} - t_i >= h).
-# Sum: 0.5 + 3 ((6d+1)/2 + 2d (2R + 2)). Scale: max|c|; ``ratio`` = R of the worst axis.
-GROWTH["distortion_correct"] = lambda degree, ratio: 0.5 + 3 * (
-    (6 * degree + 1) / 2 + 2 * degree * (2 * ratio + 2)
-)
+# Distortion correction in float32 (DistortionModel.correct -> kernels/tensor.cl), x + D(x) with
+# the local coordinate x - lo taken from lo split into two float32 numbers (exact to an ulp of
+# x - lo), D evaluated in float32 (error <= GROWTH["tensor_bernstein"] * eps * max|c| by the
+# derivation below, in practice a few eps * max|D|), then one float32 addition. Against the
+# float64 correction c of the same float32 points, the result is fl32(c + dD) with |dD| far
+# below an ulp of c wherever |c| >> |D|, so it is within one ulp of fl32(c); where a
+# coordinate is near 0, within ulp/2 + 8 eps32 max|D| of c (issue 9's target, see
+# assert_float32_correction).
 # Tensor-product Bernstein (reference.tensor / kernels/tensor.cl), N axes, degrees d_a, dsum = sum
 # d_a, u = eps/2. Scale S = max|c| * max over points of prod_a sum_k |B_{d_a,k}(u_a)| (= max|c|
 # in the box; (|u|+|1-u|)^d_a per axis outside). (1) u = (x - lo)/(hi - lo): 3 roundings, plus
@@ -113,3 +107,27 @@ def assert_close(actual: object, expected: object, kind: str, dtype: object,
         f"{kind}: max error {worst:.3e} > bound {tol:.3e} "
         f"(dtype {np.dtype(dtype)}, scale {scale:.3e}, {params})"
     )
+
+
+def assert_float32_correction(actual: object, expected: object, max_d: float) -> None:
+    """Issue 9's float32 target for ``x + D(x)``: every coordinate within one ulp of the
+    float64 correction ``expected`` rounded to float32, or within ``ulp/2 + 8 eps32 max|D|``
+    of ``expected`` (the clause for coordinates near 0, whose ulp is below D's own error)."""
+    a = np.asarray(actual)
+    assert a.dtype == np.float32, f"dtype {a.dtype}, expected float32"
+    e = np.asarray(expected, dtype=np.float64)
+    assert a.shape == e.shape, f"shape {a.shape} != expected {e.shape}"
+    na, ne = np.isnan(a), np.isnan(e)
+    assert (na == ne).all(), f"NaN pattern differs at {np.argwhere(na != ne)[:5].tolist()}"
+    a64 = a.astype(np.float64)[~ne]
+    e64 = e[~ne]
+    e32 = e64.astype(np.float32)
+    ulp = np.spacing(np.abs(e32)).astype(np.float64)
+    one_ulp = np.abs(a64 - e32.astype(np.float64)) <= ulp
+    near0 = np.abs(a64 - e64) <= 0.5 * ulp + 8 * EPS[np.dtype(np.float32)] * max_d
+    bad = ~(one_ulp | near0)
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise AssertionError(
+            f"{int(bad.sum())} of {bad.size} coordinates miss the float32 target; first: got "
+            f"{a64[i]!r}, float64 {e64[i]!r} (ulp {ulp[i]:.3g}, max|D| {max_d:.3g})")

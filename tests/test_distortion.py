@@ -16,7 +16,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 import scipy.interpolate as si
-from _tol import assert_close
 from conftest import size
 
 import clinterp
@@ -155,8 +154,9 @@ def test_correction_is_the_tensor_polynomial_on_the_stored_box(model):
     """ERRATA 7: the stored box scales the points; c is the tensor coefficient array."""
     q = sample(np.random.default_rng(3), 200, LO - 20, HI + 20)  # some outside: extrapolated
     a = dense_design(model, q)
-    expect = a @ model.coefficients.reshape(-1, 3)
+    expect = q + a @ model.coefficients.reshape(-1, 3)  # x + D(x)
     assert np.max(np.abs(model.correct(q, backend="numpy") - expect)) < 1e-9
+    assert np.max(np.abs(model.displacement(q, backend="numpy") - (expect - q))) < 1e-9
 
 
 def test_lower_degree_per_axis(data):
@@ -225,7 +225,7 @@ def test_fit_stats_match_a_direct_computation():
     assert np.allclose(mod.box[0], m.min(axis=0) - 0.05 * ext)
     assert np.allclose(mod.box[1], m.max(axis=0) + 0.05 * ext)
     # and the fitted coefficients are the dense least-squares solution
-    ref, *_ = np.linalg.lstsq(a, t, rcond=None)
+    ref, *_ = np.linalg.lstsq(a, t - m, rcond=None)  # the displacement
     assert np.allclose(mod.coefficients.reshape(-1, 3), ref, rtol=0, atol=1e-8)
 
 
@@ -255,9 +255,16 @@ def test_outside_modes(model, backend):
     assert np.max(np.abs(ext - warp(q))) < 1e-9  # the polynomial continues outside
     nan = model.correct(q, outside="nan", backend=backend)
     assert np.isnan(nan[is_out]).all() and np.array_equal(nan[~is_out], ext[~is_out])
+    # clamp holds the displacement at the nearest point of the box: x + D(clip(x))
     clamp = model.correct(q, outside="clamp", backend=backend)
-    assert np.allclose(clamp, model.correct(np.clip(q, lo, hi), backend=backend), rtol=0,
-                       atol=1e-9)
+    qc = np.clip(q, lo, hi)
+    assert np.allclose(clamp, q + (model.correct(qc, backend=backend) - qc), rtol=0, atol=1e-9)
+    assert np.array_equal(clamp[~is_out], ext[~is_out])
+    # clamp_rule="point" (format 1): the corrected position of the clamped point
+    pm = DistortionModel(model.basis, model.degree, model.box, model.coefficients,
+                         model.knots, clamp_rule="point")
+    assert np.allclose(pm.correct(q, outside="clamp", backend=backend),
+                       model.correct(qc, backend=backend), rtol=0, atol=1e-9)
     with pytest.raises(OutsideDomainError, match=r"2 of 12 points are outside") as ei:
         model.correct(q, outside="raise", backend=backend)
     assert ei.value.count == 2 and ei.value.first_index == 4
@@ -265,18 +272,88 @@ def test_outside_modes(model, backend):
     assert n_in == 0
 
 
+def _utm_case(offset: float, size_m: float, basis: str, seed: int = 0):
+    """A model fitted on a box of extent ~size_m at a UTM-like offset (y = 1.04 offset; at
+    offset 0 the box straddles the origin), with a smooth displacement of ~1e-3 size_m."""
+    rng = np.random.default_rng(seed)
+    ext = size_m * np.array([1.0, 0.8, 0.2])
+    lo = offset * np.array([1.0, 1.04, 0.0]) - ext * np.array([0.5, 0.3, 0.6])
+    m = lo + ext * rng.uniform(size=(1500, 3))
+    s = 2 * (m - lo) / ext - 1
+    x, y, z = s.T
+    d = 1e-3 * size_m * np.stack([1.5 * x * y + 0.8 * z**2 - 0.4 * x**3 + 0.3,
+                                  -1.2 * x**2 + 0.6 * y * z - 0.7 * y**3,
+                                  2.0 * z * x + 0.5 * x * y * z - 0.3 * y**2], axis=-1)
+    kw = {"basis": "bspline", "n_knots": 1} if basis == "bspline" else {}
+    model = fit_distortion(m, m + d, 3, **kw)
+    q = lo + ext * rng.uniform(-0.05, 1.05, size=(size(20000), 3))
+    return model, q.astype(np.float32)
+
+
 @pytest.mark.kernel
-def test_float32_correction_within_derived_bound(model, backend):
-    q = sample(np.random.default_rng(8), size(5000)).astype(np.float32)
+@pytest.mark.parametrize("basis", ["bernstein", "bspline"])
+@pytest.mark.parametrize("size_m", [1.0, 30.0, 1000.0], ids=["1m", "30m", "1km"])
+@pytest.mark.parametrize("offset", [0.0, 5e5, 5e6], ids=["0", "5e5", "5e6"])
+def test_float32_exact_at_any_offset(offset, size_m, basis, backend):
+    """Issue 9: float32 in -> float32 out within an ulp of the float64 correction."""
+    from _tol import assert_float32_correction
+
+    model, q32 = _utm_case(offset, size_m, basis)
+    got = model.correct(q32, backend=backend)
+    c64 = model.correct(q32.astype(np.float64), backend="numpy")
+    max_d = float(np.abs(c64 - q32.astype(np.float64)).max())
+    assert_float32_correction(got, c64, max_d)
+    # not vacuous: the former kernel evaluation (the corrected position as one float32
+    # polynomial, coefficients of size |x|) misses the target by far at large offsets
+    if offset >= 5e5 and basis == "bernstein" and backend == "opencl":
+        absolute = model.coefficients.copy()
+        lo, hi = model.box
+        for a in range(3):
+            g = lo[a] + (hi[a] - lo[a]) * np.arange(4) / 3
+            shape = [1, 1, 1]
+            shape[a] = 4
+            absolute[..., a] += g.reshape(shape)
+        old = clinterp.TensorBernstein(absolute.astype(np.float32), lo, hi)(q32,
+                                                                            backend=backend)
+        with pytest.raises(AssertionError, match="miss the float32 target"):
+            assert_float32_correction(old, c64, max_d)
+
+
+@pytest.mark.kernel
+def test_float32_issue_example_utm_degree5(backend):
+    """The issue's case: degree 5 on a 500 x 500 x 50 m box at x ~ 5e5, y ~ 5.2e6."""
+    from _tol import assert_float32_correction
+
+    rng = np.random.default_rng(95)
+    lo = np.array([5.0e5, 5.2e6, 20.0])
+    ext = np.array([500.0, 500.0, 50.0])
+    m = lo + ext * rng.uniform(size=(4000, 3))
+    s = 2 * (m - lo) / ext - 1
+    d = 0.05 * np.stack([s[:, 0] * s[:, 1], s[:, 2] ** 2 - s[:, 0] ** 3, s[:, 1] * s[:, 2]], -1)
+    model = fit_distortion(m, m + d + rng.normal(scale=1e-3, size=m.shape), 5)
+    q = (lo + ext * rng.uniform(size=(size(200000), 3))).astype(np.float32)
     got = model.correct(q, backend=backend)
-    assert got.dtype == np.float32
-    expect = model.correct(q.astype(np.float64), backend="numpy")
-    lo, hi = model.box
-    n_int = 1 if model.basis == "bspline" else 0
-    # |coordinate| / knot spacing, the worst axis (see GROWTH["distortion_correct"])
-    ratio = float(np.max(np.maximum(np.abs(lo), np.abs(hi)) / ((hi - lo) / (n_int + 1))))
-    assert_close(got, expect, "distortion_correct", np.float32,
-                 scale=float(np.abs(model.coefficients).max()), degree=5, ratio=ratio)
+    c64 = model.correct(q.astype(np.float64), backend="numpy")
+    assert_float32_correction(got, c64, float(np.abs(c64 - q).max()))
+    # per axis at most one ulp: 1/32 m at x ~ 5e5, 1/2 m at y ~ 5.2e6 (the floor), not metres
+    dev = np.abs(got.astype(np.float64) - c64).max(axis=0)
+    assert (dev <= np.spacing(np.abs(c64).max(axis=0).astype(np.float32))).all(), dev
+
+
+@pytest.mark.kernel
+def test_constant_absolute_model_at_5e5(backend):
+    """The issue's other example: every coefficient 5e5 (format-1 meaning) came back 0.34 m
+    off in float32; converted to a displacement it is exact."""
+    from _tol import assert_float32_correction
+
+    lo, hi = np.full(3, 4.9e5), np.full(3, 5.1e5)
+    model = DistortionModel("bernstein", 5, (lo, hi), np.full((6, 6, 6, 3), 5e5),
+                            field="absolute")
+    q = (lo + (hi - lo) * np.random.default_rng(1).uniform(size=(size(5000), 3))).astype(
+        np.float32)
+    got = model.correct(q, backend=backend)
+    assert_float32_correction(got, np.full(q.shape, 5e5), 1e4)
+    assert np.array_equal(got, np.full(q.shape, 5e5, np.float32))
 
 
 # --------------------------------------------------------------------------------------------
@@ -312,7 +389,8 @@ def test_model_file_layout(model, tmp_path):
         header = json.loads(str(z["header"]))
         coef = z["coefficients"]
     assert header["format"] == "clinterp-distortion-model"
-    assert header["format_version"] == 1
+    assert header["format_version"] == 2
+    assert header["field"] == "displacement" and header["clamp_rule"] == "displacement"
     assert header["clinterp_version"] == clinterp.__version__
     assert header["basis"] == model.basis and header["degree"] == [5, 5, 5]
     assert header["box"] == {"lo": model.box[0].tolist(), "hi": model.box[1].tolist()}
@@ -359,8 +437,13 @@ def _drop(key):
 @pytest.mark.parametrize(
     "make,match",
     [
-        (lambda p, d: _rewrite(p, d, _set("format_version", 2)),
-         r"format version 2 is newer than this clinterp supports \(1\)"),
+        (lambda p, d: _rewrite(p, d, _set("format_version", 3)),
+         r"format version 3 is newer than this clinterp supports \(2\)"),
+        (lambda p, d: _rewrite(p, d, _set("field", "absolute")),
+         r"field must be 'displacement' in format 2, got 'absolute'"),
+        (lambda p, d: _rewrite(p, d, _set("clamp_rule", "wrap")),
+         r"clamp_rule must be one of \('displacement', 'point'\), got 'wrap'"),
+        (lambda p, d: _rewrite(p, d, _drop("field")), r"header lacks \['field'\]"),
         (lambda p, d: _rewrite(p, d, _set("format_version", 0)), r"invalid format_version 0"),
         (lambda p, d: _rewrite(p, d, _set("format", "other-model")),
          r"not a clinterp distortion model \(format 'other-model'"),
@@ -383,7 +466,8 @@ def _drop(key):
         (lambda p, d: _rewrite(p, d, extra={"evil": np.zeros(2)}),
          r"unexpected members \['evil'\]"),
     ],
-    ids=["newer-version", "bad-version", "foreign-format", "missing-field", "shape-header",
+    ids=["newer-version", "field", "clamp-rule", "no-field", "bad-version", "foreign-format",
+         "missing-field", "shape-header",
          "shape-array", "checksum", "dtype", "degenerate-box", "basis",
          "missing-knots", "bad-knots", "bad-stats", "extra-member"],
 )
@@ -569,3 +653,64 @@ def test_big_endian_coefficients_load(saved, tmp_path):
     be = _rewrite(saved, tmp_path / "be.npz", edit_coef=lambda c: c.astype(">f8"))
     a, b = load_model(saved), load_model(be)
     assert b.coefficients.dtype == np.float64 and np.array_equal(a.coefficients, b.coefficients)
+
+
+# --------------------------------------------------------------------------------------------
+# format 1 files (the corrected position as the polynomial) still load and give the same answers
+# --------------------------------------------------------------------------------------------
+
+V1 = Path(__file__).parent / "data" / "models"
+
+
+@pytest.mark.kernel
+@pytest.mark.parametrize("name", ["bernstein", "bernstein_deg0", "bspline", "bspline_deg0"])
+def test_format1_files_load_and_give_the_same_answers(name, backend, tmp_path):
+    with np.load(V1 / f"v1_{name}.npz", allow_pickle=False) as z:
+        assert json.loads(str(z["header"]))["format_version"] == 1
+    model = load_model(V1 / f"v1_{name}.npz")
+    assert model.clamp_rule == "point"
+    if name.endswith("deg0"):
+        assert model.degree[0] == 1  # raised from 0 to hold the identity
+    with np.load(V1 / "v1_expected.npz", allow_pickle=False) as z:
+        q = z["q"]
+        expected = {rule: z[f"{name}_{rule}"] for rule in ("extrapolate", "clamp", "nan")}
+    for rule, want in expected.items():
+        got = model.correct(q, outside=rule, backend=backend)
+        assert (np.isnan(got) == np.isnan(want)).all()
+        ok = ~np.isnan(want)
+        # float64: the same answers to rounding (coordinates ~5e6: 1e-12 relative is 5 um)
+        assert np.max(np.abs(got[ok] - want[ok]) / np.abs(want[ok])) < 1e-12, rule
+    # saved again it is a format-2 file with the same meaning
+    model.save(tmp_path / "v2.npz")
+    again = load_model(tmp_path / "v2.npz")
+    assert again.clamp_rule == "point"
+    assert np.array_equal(again.correct(q, outside="clamp", backend=backend),
+                          model.correct(q, outside="clamp", backend=backend))
+
+
+def test_absolute_field_conversion_is_exact_in_rationals():
+    """P - x in the same basis, checked in exact arithmetic at rational points: a Bernstein
+    polynomial with integer coefficients and its converted displacement."""
+    from fractions import Fraction as F
+
+    lo, hi = np.array([0.0, 0.0, 0.0]), np.array([4.0, 2.0, 8.0])
+    rng = np.random.default_rng(3)
+    c = rng.integers(-5, 6, size=(3, 1, 2, 3)).astype(float)  # degrees (2, 0, 1)
+    model = DistortionModel("bernstein", (2, 0, 1), (lo, hi), c, field="absolute")
+    assert model.degree == (2, 1, 1)
+
+    def bern(cc, deg, u):
+        tot = F(0)
+        for idx in np.ndindex(*(d + 1 for d in deg)):
+            w = F(1)
+            for a, i in enumerate(idx):
+                w *= math.comb(deg[a], i) * u[a] ** i * (1 - u[a]) ** (deg[a] - i)
+            tot += F(cc[idx]) * w
+        return tot
+
+    for p in [(F(1), F(1, 2), F(3)), (F(3, 2), F(7, 4), F(1, 8)), (F(4), F(0), F(8))]:
+        u = [p[a] / F(hi[a]) for a in range(3)]
+        for comp in range(3):
+            absolute = bern(c[..., comp], (2, 0, 1), u)
+            disp = bern(model.coefficients[..., comp], model.degree, u)
+            assert disp == absolute - p[comp]  # the coefficients are exact binary fractions

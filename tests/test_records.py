@@ -20,7 +20,11 @@ from test_las import make_las
 
 import clinterp
 from clinterp import io as cio
-from clinterp.reference.tensor import tensor_bernstein_evaluate, tensor_bernstein_records
+from clinterp.reference.tensor import (
+    tensor_bernstein_correct,
+    tensor_bernstein_evaluate,
+    tensor_bernstein_records,
+)
 from clinterp.tensor import tensor_bernstein_records_cl
 
 RNG = np.random.default_rng(31)
@@ -68,6 +72,32 @@ def test_records_match_the_float_path(impl: str, degree: int, L: int, outside: s
     assert (buf[:, 12:] == before[:, 12:]).all()
     inside = ((x >= LO) & (x <= HI)).all(axis=1)
     np.testing.assert_array_equal(flags & 1, (~inside).astype(np.uint8))
+
+
+@pytest.mark.kernel
+@pytest.mark.parametrize("impl", list(IMPLS))
+@pytest.mark.parametrize("degree", [1, 4])
+@pytest.mark.parametrize("rule", ["extrapolate", "clamp", "clamp-point"])
+def test_displacement_records_match_the_float_path(impl: str, degree: int, rule: str) -> None:
+    """Format-2 models: the kernel stores rint((x + D(x) - offset) / scale)."""
+    n = size(3001, 203)
+    c = RNG.standard_normal((degree + 1,) * 3 + (3,)) * 5
+    sc, off = np.array([0.001, 0.001, 0.0005]), np.array([1.0, -2.0, 0.5])
+    osc, ooff = sc, np.array([3.0, 0.0, -1.0])
+    buf = _records(n, 34, 0.001)
+    outside, point = rule.split("-")[0], rule.endswith("point")
+    x = buf[:, :12].copy().view("<i4") * sc + off
+    y = tensor_bernstein_correct(c, LO, HI, x, outside, point)
+    want = np.rint((y - ooff) / osc)
+    flags, lo, hi = IMPLS[impl](c, LO, HI, buf, 34, sc, off, osc, ooff, outside,
+                                displacement=True, clamp_point=point)
+    np.testing.assert_array_equal(buf[:, :12].copy().view("<i4"), want)
+    np.testing.assert_array_equal(lo, want.min(axis=0))
+    np.testing.assert_array_equal(hi, want.max(axis=0))
+    inside = ((x >= LO) & (x <= HI)).all(axis=1)
+    np.testing.assert_array_equal(flags & 1, (~inside).astype(np.uint8))
+    if point:  # the clamped points really moved to the box, not held their displacement
+        assert not np.array_equal(y, tensor_bernstein_correct(c, LO, HI, x, "clamp"))
 
 
 @pytest.mark.kernel

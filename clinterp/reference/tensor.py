@@ -37,6 +37,7 @@ __all__ = [
     "check_points",
     "outside_mask",
     "raise_if_outside",
+    "tensor_bernstein_correct",
     "tensor_bernstein_evaluate",
     "tensor_bernstein_records",
     "tensor_bspline_evaluate",
@@ -228,6 +229,54 @@ def tensor_bernstein_evaluate(
     return out.reshape((*lead, *vshape)).astype(out_dtype, copy=False)
 
 
+def tensor_bernstein_correct(
+    c: ArrayLike, lo: ArrayLike, hi: ArrayLike, x: ArrayLike, outside: str = "extrapolate",
+    clamp_point: bool = False,
+) -> np.ndarray:
+    """Apply a displacement field: ``x + D(x)``, ``D`` the tensor Bernstein polynomial ``c``.
+
+    ``D(x) = sum c[i1..iN, :] B_{i1}(u_1) ... B_{iN}(u_N)`` with ``u = (x - lo) / (hi - lo)``,
+    as :func:`tensor_bernstein_evaluate`; everything in float64 (the local coordinate
+    ``x - lo``, ``D`` and the sum), rounded once to the points' dtype. This is the float32
+    oracle of the kernel: float32 points at any offset get ``fl32(x + D(x))``.
+
+    Parameters
+    ----------
+    c : array_like, shape (K_1, ..., K_N, N)
+        Coefficients of the displacement (N components).
+    lo, hi : array_like, shape (N,)
+        The box.
+    x : array_like, shape (..., N)
+        Points.
+    outside : {"extrapolate", "clamp", "nan", "raise"}
+        Outside the box: extend the polynomial, hold the displacement at its value on the
+        nearest point of the box (``D(clamp(x))``), give NaN, or raise
+        :class:`~clinterp.errors.OutsideDomainError` before any work.
+    clamp_point : bool
+        With ``outside="clamp"``: return ``clamp(x) + D(clamp(x))`` instead, the corrected
+        position of the nearest point of the box (the rule of format-1 model files).
+
+    Returns
+    -------
+    ndarray
+        Shape of ``x``; float32 for float32 points, else float64.
+    """
+    lo, hi = check_box(lo, hi)
+    ndim = lo.size
+    c = _check_coefficients(c, ndim)
+    if c.shape[ndim:] != (ndim,):
+        raise ValueError(f"a displacement field in {ndim}-D needs c of shape (K_1, ..., K_N, "
+                         f"{ndim}), got {c.shape}")
+    outside = check_outside(outside)
+    x = check_points(x, ndim)
+    x64 = x.astype(np.float64)
+    d = tensor_bernstein_evaluate(c.astype(np.float64), lo, hi, x64, outside)
+    base = x64
+    if outside == "clamp" and clamp_point:
+        base = np.clip(x64, lo, hi)
+    return (base + d).astype(result_dtype(x), copy=False)
+
+
 #: flag values of :func:`tensor_bernstein_records`
 RECORD_OUTSIDE = 1
 RECORD_OVERFLOW = 2
@@ -264,7 +313,7 @@ def check_records(records: Any, record_length: Any, scales: Any, offsets: Any,
 def tensor_bernstein_records(
     c: ArrayLike, lo: ArrayLike, hi: ArrayLike, records: np.ndarray, record_length: int,
     scales: ArrayLike, offsets: ArrayLike, out_scales: ArrayLike, out_offsets: ArrayLike,
-    outside: str = "extrapolate",
+    outside: str = "extrapolate", *, displacement: bool = False, clamp_point: bool = False,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A 3-D -> 3-D tensor Bernstein polynomial applied in place to packed LAS point records.
 
@@ -288,6 +337,11 @@ def tensor_bernstein_records(
     outside : {"extrapolate", "clamp"}
         The polynomial's rule outside the box (``"nan"`` and ``"raise"`` have no integer
         meaning here: the caller checks the box).
+    displacement : bool
+        ``c`` is a displacement field: the image is ``x + P(x)``
+        (:func:`tensor_bernstein_correct`, with ``clamp_point``).
+    clamp_point : bool
+        As in :func:`tensor_bernstein_correct`.
 
     Returns
     -------
@@ -304,7 +358,10 @@ def tensor_bernstein_records(
     n = rec.shape[0]
     ints = np.ndarray((n, 3), dtype="<i4", buffer=rec, strides=(L, 4))
     x = ints * conv[0:3] + conv[3:6]
-    y = tensor_bernstein_evaluate(c, lo, hi, x, outside)
+    if displacement:
+        y = tensor_bernstein_correct(c, lo, hi, x, outside, clamp_point)
+    else:
+        y = tensor_bernstein_evaluate(c, lo, hi, x, outside)
     with np.errstate(invalid="ignore"):
         r = np.rint((y - conv[9:12]) / conv[6:9])
         bad = ~((r >= -(2.0**31)) & (r <= 2.0**31 - 1)).all(axis=1)
