@@ -84,6 +84,14 @@ def bezier_evaluate_cl(
     -------
     ndarray
         Shape ``x.shape + c.shape[1:]``, dtype ``result_dtype(x, c)``.
+
+    Notes
+    -----
+    Accuracy (tests/_tol.py ``"bezier"``), against the float64 value at the same inputs, with
+    ``N`` the degree of the evaluated polynomial (``degree - nu``) and ``max|c|`` the largest
+    ``|control point|`` of it (for ``nu > 0``, of the hodograph):
+    float32: ``|error| <= (1.5 * N + 1) * eps32 * max|c|`` for ``x`` in [0, 1], times
+    ``(|x| + |1 - x|)**N`` outside. float64: the tests check ``1e-12 * max|c|``.
     """
     c = _coefficients(c)
     nu = check_int(nu, "nu", 0)
@@ -148,7 +156,9 @@ class Bezier:
     Parameters outside [0, 1] evaluate the same polynomial (extrapolation); there, de Casteljau
     steps are no longer convex combinations and rounding errors grow like ``(|x| + |1-x|)^N``.
     The result dtype follows numpy promotion of ``x`` and ``c``: float32 only when both are
-    float32, float64 otherwise.
+    float32, float64 otherwise. Methods that return new curves (:meth:`derivative`,
+    :meth:`split`, :meth:`elevate`) keep the dtype of ``c``: their control points are computed in
+    float64 and rounded once. For the float32 error bound see :meth:`__call__`.
 
     Examples
     --------
@@ -221,7 +231,16 @@ class Bezier:
         Returns
         -------
         ndarray
-            Shape ``x.shape + value_shape``.
+            Shape ``x.shape + value_shape``; float32 if ``x`` and ``c`` are float32, else
+            float64.
+
+        Notes
+        -----
+        Accuracy (tests/_tol.py ``"bezier"``), against the float64 value at the same inputs,
+        with ``N = max(degree - nu, 0)`` and ``max|c|`` over the evaluated control points (the
+        hodograph's for ``nu > 0``): float32: ``|error| <= (1.5 * N + 1) * eps32 * max|c|``
+        for ``x`` in [0, 1] (a cubic: ``5.5 * eps32 * max|c|``), times ``(|x| + |1 - x|)**N``
+        outside (extrapolation). float64: the tests check ``1e-12 * max|c|``.
         """
         backend = check_backend(self.backend if backend is None else backend)
         nu = check_int(nu, "nu", 0)
@@ -235,15 +254,23 @@ class Bezier:
         dev = self.device if device is None else device
         return _evaluate_cl(self._c, x, nu, dev, chunk, None)
 
+    def _new(self, c64: np.ndarray) -> Bezier:
+        """A curve with control points ``c64`` (computed in float64), in the dtype of ``c``.
+
+        The one rule of every method that returns a new curve: the control points are computed
+        in float64 from ``c`` and rounded once to ``c.dtype`` (float32 stays float32, each point
+        within half an ulp of the float64 result); backend and device are kept.
+        """
+        return Bezier(c64.astype(self._c.dtype), backend=self.backend, device=self.device)
+
     def derivative(self, nu: int = 1) -> Bezier:
         """The ``nu``-th derivative as a :class:`Bezier` of degree ``max(N - nu, 0)``.
 
-        Its control points (the hodograph's) are computed in float64 and kept in the dtype of
-        ``c``.
+        Its control points (the hodograph's) are computed in float64 and rounded once to the
+        dtype of ``c``.
         """
         nu = check_int(nu, "nu", 0)
-        d = bezier_derivative_coefficients(self._c.astype(np.float64), nu)
-        return Bezier(d.astype(self._c.dtype), backend=self.backend, device=self.device)
+        return self._new(bezier_derivative_coefficients(self._c.astype(np.float64), nu))
 
     def split(self, s: float = 0.5) -> tuple[Bezier, Bezier]:
         """Subdivide at parameter ``s`` (de Casteljau subdivision).
@@ -256,14 +283,16 @@ class Bezier:
         Returns
         -------
         left, right : Bezier
-            Same degree, with ``left(t) == self(s t)`` and ``right(t) == self(s + (1 - s) t)``.
+            Same degree, with ``left(t) == self(s t)`` and ``right(t) == self(s + (1 - s) t)``;
+            control points computed in float64 (with ``s`` as given) and rounded once to the
+            dtype of ``c``.
         """
-        left, right = bezier_split(self._c, s)
-        return (
-            Bezier(left, backend=self.backend, device=self.device),
-            Bezier(right, backend=self.backend, device=self.device),
-        )
+        left, right = bezier_split(self._c.astype(np.float64), s)
+        return self._new(left), self._new(right)
 
     def elevate(self) -> Bezier:
-        """The same polynomial written with degree ``N + 1`` (degree elevation)."""
-        return Bezier(degree_elevate(self._c), backend=self.backend, device=self.device)
+        """The same polynomial written with degree ``N + 1`` (degree elevation).
+
+        The control points are computed in float64 and rounded once to the dtype of ``c``.
+        """
+        return self._new(degree_elevate(self._c.astype(np.float64)))

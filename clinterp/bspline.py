@@ -8,6 +8,7 @@ pure-numpy reference :func:`clinterp.reference.bspline.bspline_evaluate` (``back
 
 from __future__ import annotations
 
+import warnings
 from typing import Any
 
 import numpy as np
@@ -34,6 +35,9 @@ _LOCAL_SIZE = 64
 #: compile the portable vector path even where AVX-512 gathers exist (tests use it to check the
 #: path that GPUs and Oclgrind take, on PoCL)
 _FORCE_GENERIC = False
+#: compile the float32 compensated-pair path even for knots that float32 holds exactly (tests use
+#: it to check that the pair path then gives the plain path's bits)
+_FORCE_PAIRS = False
 
 
 def _check_extrapolate(extrapolate: Any) -> bool:
@@ -56,7 +60,7 @@ def _nonempty_range(t: np.ndarray, k: int) -> tuple[int, int] | None:
 
 
 def _search_table(
-    t: np.ndarray, k: int, first: int, last: int, dt: np.dtype
+    t: np.ndarray, k: int, first: int, last: int, dt: np.dtype, origin: float | None = None
 ) -> tuple[np.ndarray, int, Any]:
     """Interval search table of the kernel (see the contract in kernels/bspline.cl).
 
@@ -64,13 +68,17 @@ def _search_table(
     interval ``s`` that a point of cells ``q-1 .. q+1`` can fall in, and ``win`` is the widest
     such range over all cells, so the kernel finds the interval of any ``x`` whose (rounded)
     cell is ``q`` by bisecting ``t[s+1 .. s+win]``. Rounding of ``(x - lo) * inv`` in the kernel
-    is far below one cell (``nc <= 2**16``), hence the one-cell margin.
+    is far below one cell (``nc <= 2**16``), hence the one-cell margin. ``t`` holds the knots the
+    kernel compares against (float32: the values of the compensated pairs) and ``origin`` the
+    ``lo`` the kernel subtracts (float32: ``fl32(t[k])``; default ``t[k]``).
     """
     lo, hi = float(t[k]), float(t[t.size - k - 1])
     m = last - first  # number of interval boundaries to search
     nc = int(min(max(4 * m, 1), 1 << 16))
     with np.errstate(over="ignore"):
         inv = dt.type(nc / (hi - lo))
+    if origin is not None:
+        lo = float(origin)
     if not (np.isfinite(inv) and inv > 0) or nc == 1:
         # a base interval too short for the cells in dt: one cell, bisect everything
         return np.array([first], dtype=np.int32), m, dt.type(0)
@@ -88,6 +96,50 @@ def _search_table(
     win = int((e - s).max())
     s = np.minimum(s, last - win)
     return np.ascontiguousarray(s, dtype=np.int32), win, inv
+
+
+#: relative error of a knot span, as float32 pairs, above which a warning names the knots
+_PAIR_WARN = 2.0**-12
+
+
+def _knot_pairs(t: np.ndarray, offset: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """float32 knots as compensated pairs: ``hi = fl32(t)``, ``lo = fl32(t - hi)`` (in float64).
+
+    Returns ``hi``, ``lo`` and the value of each pair ``hi + lo`` (float64, exact: it spans at
+    most 48 bits). The pair holds a knot to about ``2**-48`` relative, so spans far below float32
+    resolution stay distinct (1e6 + 0.01 j, 1 + 1e-7 j). Spans between the knots the kernel reads
+    (``t[1] .. t[-2]``) whose pair length is off by more than ``_PAIR_WARN`` relative (two distinct
+    knots with one pair value, tiny knots that underflow float32) are named in a RuntimeWarning;
+    ``offset`` is added to the indices it reports (the derivative's knots are ``t[nu:-nu]``).
+    Knots beyond the float32 range raise ValueError.
+    """
+    with np.errstate(over="ignore", invalid="ignore"):
+        hi = t.astype(np.float32)
+        if not np.isfinite(hi).all():
+            j = int(np.argmax(~np.isfinite(hi)))
+            raise ValueError(
+                f"knot t[{j + offset}]={t[j]} is beyond the float32 range; use float64 data"
+            )
+        rest = t - hi.astype(np.float64)  # exact: hi is the float32 nearest to t
+        lo = rest.astype(np.float32)
+    val = hi.astype(np.float64) + lo.astype(np.float64)
+    err = rest - lo.astype(np.float64)  # t - (hi + lo), exact
+    span = np.diff(t)[1:-1]  # spans t[j]..t[j+1] for j = 1 .. size-3
+    if span.size:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            rel = np.abs(np.diff(err)[1:-1]) / span
+        bad = np.flatnonzero((span > 0) & ~(rel <= _PAIR_WARN))
+        if bad.size:
+            pairs = ", ".join(f"t[{j + 1 + offset}]..t[{j + 2 + offset}]" for j in bad[:8])
+            more = f" and {bad.size - 8} more" if bad.size > 8 else ""
+            warnings.warn(
+                f"float32 B-spline: knot spans {pairs}{more} are not resolved even by "
+                f"compensated float32 pairs (relative error up to {float(np.nanmax(rel[bad])):.2g}"
+                "); results near them may be inaccurate: use float64 data",
+                RuntimeWarning,
+                stacklevel=3,
+            )
+    return hi, lo, val
 
 
 def bspline_evaluate_cl(
@@ -108,8 +160,11 @@ def bspline_evaluate_cl(
     derivative's knots and coefficients are formed on the host in float64
     (:func:`~clinterp.reference.bspline.bspline_derivative_coefficients`), then the degree
     ``k - nu`` spline is evaluated, as scipy does. The computation dtype is
-    ``result_dtype(x, c)``: float32 when both are float32 (knots and coefficients are rounded to
-    float32), else float64.
+    ``result_dtype(x, c)``: float32 when both are float32, else float64. In float32 the
+    coefficients are rounded to float32 once and the knots are passed as compensated float32
+    pairs ``(fl32(t), fl32(t - fl32(t)))`` (about 48 bits), so knots that float32 cannot
+    separate (``1e6 + 0.01 j``, clusters ``1 + 1e-7 j``) still give the right spline; a knot span
+    that even the pairs do not resolve is named in a :class:`RuntimeWarning`.
 
     Parameters
     ----------
@@ -136,6 +191,23 @@ def bspline_evaluate_cl(
     -------
     ndarray
         Shape ``x.shape + c.shape[1:]``, dtype ``result_dtype(x, c)``.
+
+    Notes
+    -----
+    Accuracy (tests/_tol.py ``"bspline"`` and ``"bspline_knot_pairs"``), for ``x`` in the base
+    interval ``[t_k, t_n]``, against the float64 value at the same (float32) inputs, with
+    ``kd = k - nu`` and ``M`` the largest ``|coefficient|`` of the evaluated spline (for
+    ``nu > 0``, of the derivative's float64 coefficients):
+
+    - float32: ``|error| <= N * eps32 * max|c|`` (``max|c|`` meaning ``M``) with
+      ``N = kd * (7.5 + 4 * eps32 * R) + 1.5``, ``R = max|t| / h`` and ``h`` the shortest
+      non-empty knot span of the base interval; when every knot is a float32 number (the pairs'
+      low parts are 0) ``N = 5.5 * kd + 1.5``. E.g. cubic on knots in [0, 1]: ``N = 18``;
+      cubic on knots ``1e6 + 0.01 j`` (``R = 1e8``): ``N = 167`` (measured: about 0.5).
+    - float64: ``|error| <= (5.5 * kd + 1.5) * eps64 * M``.
+
+    Outside the base interval (``extrapolate=True``) the de Boor weights leave [0, 1] and no
+    such bound holds.
     """
     t, c, k = _check_spline(t, c, k)
     nu = check_int(nu, "nu", 0)
@@ -156,18 +228,27 @@ def bspline_evaluate_cl(
         if stats is not None:
             stats.update(kernel_s=0.0, chunks=0, chunk=0)
         return np.zeros(x.shape + vshape, dtype=dt)
-    tr = np.ascontiguousarray(td, dtype=dt)
-    rng = _nonempty_range(tr, kd)
+    defines = {"K": kd, "DIM": dim, "PPI": _PPI[dt.itemsize] if rt.is_cpu else 1}
+    if dt == np.float64:
+        tr = np.ascontiguousarray(td)
+        tv, knots = tr, [tr]
+    else:  # compensated pairs, see kernels/bspline.cl
+        thi, tlo, tv = _knot_pairs(td, nu if nu <= k else 0)
+        tr = np.ascontiguousarray(thi)
+        # knots exact in float32 (all tlo = 0): the plain kernel gives the same bits, faster
+        pairs = bool(tlo.any()) or _FORCE_PAIRS
+        defines["BSP_PAIRS"] = int(pairs)
+        knots = [tr, np.ascontiguousarray(tlo)] if pairs else [tr]
+    rng = _nonempty_range(tv, kd)
     if rng is None:
         raise ValueError(
             f"the knots' base interval [{lo}, {hi}] is empty once rounded to {dt}; "
             "use float64 data"
         )
     first, last = rng
-    tab, win, inv = _search_table(tr, kd, first, last, dt)
+    tab, win, inv = _search_table(tv, kd, first, last, dt, origin=float(tr[kd]))
     cr = np.ascontiguousarray(cd.reshape(cd.shape[0], dim), dtype=dt)
-    ppi = _PPI[dt.itemsize] if rt.is_cpu else 1
-    defines = {"K": kd, "DIM": dim, "PPI": ppi}
+    ppi = defines["PPI"]
     if _FORCE_GENERIC:
         defines["BSP_GENERIC"] = 1
     prog = rt.program("bspline", dt, defines)
@@ -178,7 +259,7 @@ def bspline_evaluate_cl(
         n=flat.size,
         inputs=[flat],
         outputs=[((dim,), dt)],
-        consts=[tr, cr, tab],
+        consts=[*knots, cr, tab],
         scalars=[
             np.int32(tab.size),
             np.int32(win),
@@ -331,6 +412,19 @@ class BSpline:
         -------
         ndarray
             Shape ``x.shape + c.shape[1:]``; float32 if ``x`` and ``c`` are float32, else float64.
+
+        Notes
+        -----
+        Accuracy on the base interval ``[t_k, t_n]``, against the float64 value at the same
+        float32 inputs (tests/_tol.py ``"bspline_knot_pairs"``; ``kd = k - nu``, ``max|c|`` of
+        the evaluated spline, i.e. of the derivative's coefficients for ``nu > 0``):
+
+        float32: ``|error| <= N * eps32 * max|c|``, ``N = kd * (7.5 + 4 * eps32 * R) + 1.5``
+        with ``R = max|t| / h``, ``h`` the shortest non-empty knot span of the base interval
+        (``N = 5.5 * kd + 1.5`` when every knot is a float32 number). The OpenCL kernel passes
+        the knots as compensated float32 pairs, so knots float32 cannot separate are still
+        honoured (see :func:`bspline_evaluate_cl`); the numpy backend computes in float64 and
+        rounds once. float64: ``|error| <= (5.5 * kd + 1.5) * eps64 * max|c|``.
         """
         x = as_real_array(x, "x")
         nu = check_int(nu, "nu", 0)
@@ -359,8 +453,9 @@ class BSpline:
         -------
         BSpline
             Knots ``t[nu:-nu]``, coefficients of
-            :func:`~clinterp.reference.bspline.bspline_derivative_coefficients` (in the dtype of
-            ``c``), same extrapolation rule, backend and device.
+            :func:`~clinterp.reference.bspline.bspline_derivative_coefficients` (computed in
+            float64 and rounded once to the dtype of ``c``: float32 stays float32, as for every
+            method that returns a new curve), same extrapolation rule, backend and device.
         """
         nu = check_int(nu, "nu", 0, self.k)
         td, cd, kd = bspline_derivative_coefficients(self.t, self.c, self.k, nu)

@@ -4,17 +4,28 @@
  * work-item, a power of two handled in vector lanes of width PPI; 1 = scalar).
  *
  * Host contract (clinterp/bspline.py):
- *   t      knots, len(t) = n + K + 1, in real_t (rounded to the computation dtype);
+ *   t      knots, len(t) = n + K + 1, in real_t; float64: the knots themselves;
+ *   tl     float32 with BSP_PAIRS=1 only: the knots as compensated pairs t[j] + tl[j], t[j] =
+ *          fl32(knot), tl[j] = fl32(knot - t[j]) (formed in float64 on the host), so knots that
+ *          float32 cannot separate (1e6 + 0.01 j, clusters 1 + 1e-7 j) stay distinct. Every knot
+ *          difference is then compensated: x - knot = (x - t) - tl, knot_a - knot_b =
+ *          (t_a - t_b) + (tl_a - tl_b), and knot <= x is ((x - t) - tl) >= 0, whose sign is
+ *          exact for the pair (x - t is exact when x, t are within a factor 2, and otherwise
+ *          |x - t| >> |tl|);
  *   c      coefficients (n, DIM), row-major;
  *   tab    search table over nc uniform cells of the base interval [lo, hi]: the cell of x is
  *          q = clamp(floor((x - lo) * inv), 0, nc-1) and its interval lies in
  *          s .. s + win with s = tab[q] (the host widens every cell by its neighbours, so the
  *          rounding of q cannot miss it, and keeps s >= first, s + win <= last, the first and
  *          last non-empty intervals);
- *   the interval of x is i = s + #{ j in s+1 .. s+win : t[j] <= x }, found by a branchless
+ *   the interval of x is i = s + #{ j in s+1 .. s+win : knot[j] <= x }, found by a branchless
  *   bisection whose trip count depends on win only (uniform across work-items), so every point
  *   gets t[i] < t[i+1] and de Boor never divides by zero;
- *   extrap = 0: points outside [lo, hi] give NaN.
+ *   extrap = 0: points outside [lo, hi] give NaN (lo, hi: the end knots in real_t; for float32
+ *          the host re-applies the exact rule).
+ * float64 builds (and float32 builds with BSP_PAIRS=0) compile exactly the plain expressions
+ * (x - t, t_a - t_b, t <= x) and take no tl argument. No fma()/mad() builtins (slow on PoCL,
+ * see common.h).
  * With PPI > 1 on an AVX-512 CPU (PoCL defines __AVX512F__) the lanes are loaded with hardware
  * gathers; -DBSP_GENERIC=1 forces the portable lane-by-lane form that other devices use.
  */
@@ -27,6 +38,31 @@
 
 #define NALPHA ((K) * ((K) + 1) / 2)
 
+/* knots as compensated pairs (float32 only, see the contract). The host passes -DBSP_PAIRS=1
+   for float32 knots that float32 does not hold exactly and 0 otherwise (all tl = 0: the pair
+   expressions would give the same bits, so the plain ones are compiled). */
+#ifndef BSP_PAIRS
+#if REAL_IS_DOUBLE
+#define BSP_PAIRS 0
+#else
+#define BSP_PAIRS 1
+#endif
+#endif
+#if BSP_PAIRS && REAL_IS_DOUBLE
+#error "BSP_PAIRS is for float32 builds only"
+#endif
+
+#if BSP_PAIRS
+#define TL_PARAM global const real_t *tl,
+#define TL_ARG tl,
+/* knot[j] <= xv, exactly for the pair */
+#define KNOT_LE(j, xv) ((((xv) - t[j]) - tl[j]) >= REAL(0))
+#else
+#define TL_PARAM
+#define TL_ARG
+#define KNOT_LE(j, xv) (t[j] <= (xv))
+#endif
+
 /* full unrolling of the vector path keeps the triangle in registers; above degree 8 the code
    grows as K^2 * DIM and compiling it takes seconds, so high degrees keep their loops */
 #if K <= 8
@@ -36,7 +72,7 @@
 #endif
 
 /* interval index of xv: see the contract above */
-inline int bsp_interval(global const real_t *t, global const int *tab, const int nc,
+inline int bsp_interval(global const real_t *t, TL_PARAM global const int *tab, const int nc,
                         const int win, const real_t lo, const real_t inv, const real_t xv)
 {
     const real_t u = clamp((xv - lo) * inv, REAL(0), (real_t)(nc - 1));
@@ -45,12 +81,12 @@ inline int bsp_interval(global const real_t *t, global const int *tab, const int
     int len = win;
     while (len > 1) {
         const int h = len >> 1;
-        base = (t[base + h] <= xv) ? base + h : base;
+        base = KNOT_LE(base + h, xv) ? base + h : base;
         len -= h;
     }
     int cnt = base - (s + 1);
     if (win > 0) {
-        cnt += (t[base] <= xv) ? 1 : 0;
+        cnt += KNOT_LE(base, xv) ? 1 : 0;
     }
     return s + cnt;
 }
@@ -60,6 +96,7 @@ inline void bsp_point(const int gid,
                       global const real_t *x,
                       global real_t *out,
                       global const real_t *t,
+                      TL_PARAM
                       global const real_t *c,
                       global const int *tab,
                       const int nc,
@@ -70,7 +107,7 @@ inline void bsp_point(const int gid,
                       const real_t inv)
 {
     const real_t xv = x[gid];
-    const int i = bsp_interval(t, tab, nc, win, lo, inv, xv);
+    const int i = bsp_interval(t, TL_ARG tab, nc, win, lo, inv, xv);
     global real_t *o = out + (size_t)gid * DIM;
     if (!extrap && (xv < lo || xv > hi)) {
         for (int dd = 0; dd < DIM; ++dd) {
@@ -86,13 +123,24 @@ inline void bsp_point(const int gid,
     for (int q = 0; q < 2 * K; ++q) {
         tk[q] = t[i - K + 1 + q];
     }
+#if BSP_PAIRS
+    real_t tkl[2 * K];
+    for (int q = 0; q < 2 * K; ++q) {
+        tkl[q] = tl[i - K + 1 + q];
+    }
+#endif
     real_t alpha[NALPHA];
     {
         int q = 0;
         for (int r = 1; r <= K; ++r) {
             for (int j = K; j >= r; --j) {
+#if BSP_PAIRS
+                const real_t th = tk[j - 1], tlo = tkl[j - 1];
+                alpha[q++] = ((xv - th) - tlo) / ((tk[j + K - r] - th) + (tkl[j + K - r] - tlo));
+#else
                 const real_t tl = tk[j - 1];
                 alpha[q++] = (xv - tl) / (tk[j + K - r] - tl);
+#endif
             }
         }
     }
@@ -125,6 +173,7 @@ kernel void bspline_eval(const int n,
                          global const real_t *x,
                          global real_t *out,
                          global const real_t *t,
+                         TL_PARAM
                          global const real_t *c,
                          global const int *tab,
                          const int nc,
@@ -138,7 +187,7 @@ kernel void bspline_eval(const int n,
     if (gid >= n) {
         return;
     }
-    bsp_point(gid, x, out, t, c, tab, nc, win, extrap, lo, hi, inv);
+    bsp_point(gid, x, out, t, TL_ARG c, tab, nc, win, extrap, lo, hi, inv);
 }
 #else
 /* PPI points per work-item in the lanes of explicit vectors (PoCL does not vectorise the
@@ -194,6 +243,7 @@ kernel void bspline_eval(const int n,
                          global const real_t *x,
                          global real_t *out,
                          global const real_t *t,
+                         TL_PARAM
                          global const real_t *c,
                          global const int *tab,
                          const int nc,
@@ -209,7 +259,7 @@ kernel void bspline_eval(const int n,
     }
     if (p0 + PPI > n) { /* partial last item: scalar */
         for (int p = p0; p < n; ++p) {
-            bsp_point(p, x, out, t, c, tab, nc, win, extrap, lo, hi, inv);
+            bsp_point(p, x, out, t, TL_ARG c, tab, nc, win, extrap, lo, hi, inv);
         }
         return;
     }
@@ -224,30 +274,52 @@ kernel void bspline_eval(const int n,
         const int h = len >> 1;
         const IV cand = base + h;
         const RV tv = GATHER(t, cand);
+#if BSP_PAIRS
+        const RV tlv = GATHER(tl, cand);
+        base = select(base, cand, MASKI(((xv - tv) - tlv) >= (RV)(REAL(0))));
+#else
         base = select(base, cand, MASKI(tv <= xv));
+#endif
         len -= h;
     }
     IV cnt = base - (s + 1);
     if (win > 0) {
         const RV tv = GATHER(t, base);
+#if BSP_PAIRS
+        const RV tlv = GATHER(tl, base);
+        /* (no arithmetic on masks: Oclgrind) */
+        cnt = select(cnt, cnt + 1, MASKI(((xv - tv) - tlv) >= (RV)(REAL(0))));
+#else
         cnt = select(cnt, cnt + 1, MASKI(tv <= xv)); /* (no arithmetic on masks: Oclgrind) */
+#endif
     }
     const IV i = s + cnt;
     const IV ci = (i - K) * DIM;
     RV res[DIM];
 #if K > 0
     RV tk[2 * K];
+#if BSP_PAIRS
+    RV tkl[2 * K];
+#endif
     UNROLL for (int q = 0; q < 2 * K; ++q) {
         const IV ti = i + (1 - K + q);
         tk[q] = GATHER(t, ti);
+#if BSP_PAIRS
+        tkl[q] = GATHER(tl, ti);
+#endif
     }
     RV alpha[NALPHA];
     {
         int q = 0;
         UNROLL for (int r = 1; r <= K; ++r) {
             UNROLL for (int j = K; j >= r; --j) {
+#if BSP_PAIRS
+                const RV th = tk[j - 1], tlo = tkl[j - 1];
+                alpha[q++] = ((xv - th) - tlo) / ((tk[j + K - r] - th) + (tkl[j + K - r] - tlo));
+#else
                 const RV tl = tk[j - 1];
                 alpha[q++] = (xv - tl) / (tk[j + K - r] - tl);
+#endif
             }
         }
     }

@@ -38,6 +38,24 @@ GROWTH["bernstein_sum"] = lambda degree: 2.0 * degree + 1.0
 # from the same inputs, rounded once) add u M. With u = eps/2: 5.5 k + 0.5 (+ 1 slack for the
 # second-order terms). Scale: max|c| of the evaluated (derivative) spline.
 GROWTH["bspline"] = lambda k: 5.5 * k + 1.5
+# de Boor in float32 with the knots as compensated pairs (kernels/bspline.cl, BSP_PAIRS=1; knots
+# that float32 does not hold exactly), against float64 with the float64 knots, u = eps/2, T =
+# max|t|, h = the shortest non-empty span of the base interval, ``ratio`` R = T / h. A pair
+# (hi, lo) = (fl32(t), fl32(t - hi)) has |lo| <= u T and hi + lo = t + delta, |delta| <= u|lo| <=
+# u^2 T. The interval search compares ((x - hi) - lo) >= 0, exact for the pair, and no float32 x
+# lies strictly between t and hi + lo: every point gets its float64 interval. For a = num / den,
+# num = (x - hi_j) - lo_j, den = (hi_a - hi_j) + (lo_a - lo_j), with den >= h (it spans the
+# point's non-empty interval) and a in [0, 1]: delta moves num by <= u^2 T and den by <= 2 u^2 T:
+# |da| <= 3 u^2 T / den; num's two roundings <= u|x - hi_j| + u|num| <= 2u|num| + u^2 T; den's
+# three <= u(den + 2uT) + 2 u^2 T + u den = 2u den + 4 u^2 T; the quotient u a. So
+# |da| <= 5u a + 8 u^2 R. Per level (as for "bspline", the d-differences weigh
+# 2M): 2M (5u + 8 u^2 R) + 2 * 2M u + M u = (15 + 16 u R) u M; k levels plus the derivative's
+# rounded coefficients (u M) and 1 slack: k (7.5 + 4 eps R) + 1.5 in units of eps M. With lo = 0
+# (knots exact in float32: the host compiles the plain path) "bspline" applies. Scale: max|c| of
+# the evaluated (derivative) spline.
+GROWTH["bspline_knot_pairs"] = lambda k, ratio: (
+    k * (7.5 + 4 * EPS[np.dtype(np.float32)] * ratio) + 1.5
+)
 # N-linear on a rectilinear grid (reference.linear.grid_interpolate and kernels/grid.cl), N axes.
 # Per axis t = (x - a_i) / (a_{i+1} - a_i) (kernel: (x - a_i) * rh_i, rh_i rounded once): <= 3
 # roundings, |dt| <= 3u|t|. Level k: v = fl(1 - t) A + t B. With T = max(|t| + |1-t|) (1 inside

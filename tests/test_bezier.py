@@ -25,6 +25,8 @@ from clinterp.reference.bernstein import (
     bernstein_evaluate,
     bezier_derivative_coefficients,
     bezier_evaluate,
+    bezier_split,
+    degree_elevate,
 )
 
 pytestmark = pytest.mark.kernel
@@ -369,6 +371,55 @@ def test_split_and_elevate(backend: str, s: float) -> None:
     np.testing.assert_allclose(up(t), _bpoly(c, t), atol=1e-13)
     with pytest.raises(ValueError, match=r"s must have 0 dimension\(s\), got shape \(2,\)"):
         bz.split([0.1, 0.2])
+
+
+# method -> (new curves of a Bezier, their control points by the reference in float64, the
+# original polynomial's parameter for each new curve's parameter x, derivative order)
+_NEW_CURVES = {
+    "derivative": (
+        lambda bz: [bz.derivative(2)],
+        lambda c64: [bezier_derivative_coefficients(c64, 2)],
+        [lambda x: x],
+        2,
+    ),
+    "split": (
+        lambda bz: list(bz.split(0.3)),
+        lambda c64: list(bezier_split(c64, 0.3)),
+        [lambda x: 0.3 * x, lambda x: 0.3 + 0.7 * x],
+        0,
+    ),
+    "split-f32-s": (  # the dtype of s does not matter, only that of c
+        lambda bz: list(bz.split(np.float32(0.625))),
+        lambda c64: list(bezier_split(c64, 0.625)),
+        [lambda x: 0.625 * x, lambda x: 0.625 + 0.375 * x],
+        0,
+    ),
+    "elevate": (
+        lambda bz: [bz.elevate()],
+        lambda c64: [degree_elevate(c64)],
+        [lambda x: x],
+        0,
+    ),
+}
+
+
+@pytest.mark.parametrize("method", list(_NEW_CURVES))
+def test_new_curves_keep_the_dtype(backend: str, dtype: type, method: str) -> None:
+    # one rule for every method that returns a curve: the control points are computed in float64
+    # and rounded once to the dtype of c (float32 stays float32), and the new curve's values
+    # match the float64 polynomial within the float32 (float64) bound
+    make, ref64, maps, nu = _NEW_CURVES[method]
+    c = _rng("newcurve", method).standard_normal((7, 3)).astype(dtype)
+    c64 = c.astype(np.float64)
+    bz = Bezier(c, backend=backend)
+    x = np.linspace(0, 1, 33).astype(dtype)
+    for new, want_c, param in zip(make(bz), ref64(c64), maps):
+        assert new.c.dtype == np.dtype(dtype)
+        assert new.backend == backend
+        np.testing.assert_array_equal(new.c, want_c.astype(dtype))  # rounded once
+        got = new(x)
+        want = _bpoly(c64, param(x.astype(np.float64)), nu)
+        _check(got, want, dtype, new.degree, float(np.abs(want_c).max()))
 
 
 @pytest.mark.parametrize("vw", [1, 2])

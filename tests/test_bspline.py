@@ -7,6 +7,7 @@ cubic closed form, hypothesis properties (partition of unity, non-negativity).
 
 from __future__ import annotations
 
+import warnings
 from fractions import Fraction
 
 import numpy as np
@@ -408,6 +409,138 @@ def test_million_points_cubic_3d(dtype):
     check(got, want, dtype, k, np.abs(c).max())
 
 
+# ------------------------------------------------- knots that float32 cannot separate (#9)
+
+
+def _all_float32(a: float, b: float) -> np.ndarray:
+    """Every float32 number in [a, b] (a, b > 0, few of them), as float32."""
+    ia = int(np.float32(a).view(np.int32))
+    ib = int(np.float32(b).view(np.int32))
+    x = np.arange(ia, ib + 1, dtype=np.int32).view(np.float32)
+    return x[(x >= a) & (x <= b)]
+
+
+def _knot_ratio(t: np.ndarray, k: int) -> float:
+    """R = max|t| / (shortest non-empty span of the base interval), for "bspline_knot_pairs"."""
+    n = t.size - k - 1
+    span = np.diff(t[k : n + 1])
+    return float(np.abs(t).max() / span[span > 0].min())
+
+
+def _hard_knots(layout: str, k: int) -> np.ndarray:
+    if layout == "offset":  # float32 spacing at 1e6 is 0.0625: ~6 knots per float32 number
+        return 1e6 + 0.01 * np.arange(640 + 2 * k)
+    # a cluster 1 + 1e-7 j (float32 spacing at 1 is 1.2e-7) among ordinary knots
+    inner = np.concatenate([[0.25, 0.5, 0.75, 1.25, 1.5, 1.75], 1 + 1e-7 * np.arange(10)])
+    return np.concatenate([np.zeros(k + 1), np.sort(inner), np.full(k + 1, 2.0)])
+
+
+def _hard_points(layout: str, t: np.ndarray, k: int) -> np.ndarray:
+    n = t.size - k - 1
+    lo, hi = t[k], t[n]
+    if layout == "offset":
+        x = _all_float32(lo, hi)  # every float32 of the base interval (~100)
+    else:  # every float32 around the cluster, and ordinary points
+        rng = np.random.default_rng(17)
+        x = np.concatenate([_all_float32(1 - 1e-6, 1 + 2e-6), rng.uniform(lo, hi, 200)])
+    x = np.concatenate([x, [lo, hi]]).astype(np.float32)
+    return x[(x >= lo) & (x <= hi)]  # (lo, hi rounded to float32 may fall outside)
+
+
+@pytest.mark.parametrize("nu", [0, 1])
+@pytest.mark.parametrize("k", [1, 3])
+@pytest.mark.parametrize("layout", ["offset", "clustered"])
+def test_float32_knots_float32_cannot_separate(backend, layout, k, nu):
+    # float32 data on knots that float32 cannot hold apart: the kernel passes them as
+    # compensated float32 pairs; the result must meet the derived float32 bound against scipy in
+    # float64 (float64 knots, the float32 points and coefficients), where rounding the knots to
+    # float32 (the old kernel) is off by about max|c|
+    t = _hard_knots(layout, k)
+    n = t.size - k - 1
+    rng = np.random.default_rng(31 + k)
+    c = rng.normal(size=(n, 3)).astype(np.float32)
+    x = _hard_points(layout, t, k)
+    x64 = x.astype(np.float64)
+    want = SciBSpline(t, c.astype(np.float64), k)(x64, nu)
+    s = BSpline(t, c, k, backend=backend)
+    got = s(x, nu)
+    assert got.dtype == np.float32
+    scale = float(np.abs(ref.bspline_derivative_coefficients(t, c, k, nu)[1]).max())
+    ratio = _knot_ratio(t, k)
+    assert ratio > 1e7  # the knots are genuinely below float32 resolution
+    assert_close(got, want, "bspline_knot_pairs", np.float32, scale=scale, k=k - nu, ratio=ratio)
+    if nu:  # the derivative object (float32 coefficients) evaluates the same values
+        d = s.derivative(nu)
+        assert d.c.dtype == np.float32
+        np.testing.assert_array_equal(d(x), got)
+    # the old approach, knots rounded to float32, fails that bound by far: not vacuous
+    t32 = t.astype(np.float32).astype(np.float64)
+    naive = SciBSpline(t32, c.astype(np.float64), k)(x64, nu)
+    tol = bound("bspline_knot_pairs", np.float32, scale, k=k - nu, ratio=ratio)
+    assert np.abs(naive - want).max() > 1000 * tol
+    # float64: knots exact, the plain kernel, about 1e-12 relative
+    got64 = BSpline(t, c.astype(np.float64), k, backend=backend)(x64, nu)
+    check(got64, want, np.float64, k - nu, scale)
+
+
+@pytest.mark.parametrize("k", [1, 3])
+def test_float32_knot_pairs_outside_and_chunks(k):
+    # extrapolate=False: NaN exactly outside [t_k, t_n] (float32 points next to the ends);
+    # chunked launches give the same bits
+    t = _hard_knots("offset", k)
+    n = t.size - k - 1
+    c = np.random.default_rng(41).normal(size=(n, 2)).astype(np.float32)
+    lo, hi = t[k], t[n]
+    x = np.concatenate([_all_float32(lo - 0.2, hi + 0.2), [lo, hi]]).astype(np.float32)
+    got = bspline_evaluate_cl(t, c, k, x, extrapolate=False)
+    want = SciBSpline(t, c.astype(np.float64), k, extrapolate=False)(x.astype(np.float64))
+    assert np.isnan(got).any()
+    assert_close(got, want, "bspline_knot_pairs", np.float32, scale=float(np.abs(c).max()),
+                 k=k, ratio=_knot_ratio(t, k))
+    np.testing.assert_array_equal(bspline_evaluate_cl(t, c, k, x, extrapolate=False, chunk=7), got)
+
+
+@pytest.mark.parametrize("k", [0, 3])
+def test_float32_pair_path_equals_plain_path_on_float32_knots(k, monkeypatch):
+    # knots that float32 holds exactly have lo = 0: the host then compiles the plain kernel, and
+    # the pair kernel gives the same bits (both vector paths, tail items included)
+    import clinterp.bspline as mod
+
+    rng = np.random.default_rng(51 + k)
+    n = 25
+    t = random_knots(rng, k, n)
+    c = rng.normal(size=(n, 3)).astype(np.float32)
+    x = rng.uniform(-0.05, 1.05, 203).astype(np.float32)
+    for generic in (False, True):
+        monkeypatch.setattr(mod, "_FORCE_GENERIC", generic)
+        monkeypatch.setattr(mod, "_FORCE_PAIRS", False)
+        plain = mod.bspline_evaluate_cl(t, c, k, x, extrapolate=False)
+        monkeypatch.setattr(mod, "_FORCE_PAIRS", True)
+        pairs = mod.bspline_evaluate_cl(t, c, k, x, extrapolate=False)
+        np.testing.assert_array_equal(pairs.view(np.uint32), plain.view(np.uint32))
+
+
+def test_float32_unresolved_knots_warn():
+    # two distinct float64 knots with the same compensated pair (the low part would need more
+    # than 24 bits): a warning names them; ordinary knots give none
+    k = 2
+    a = 1 + 2.0**-25
+    t = np.array([0, 0, 0, 0.5, a, a + 2.0**-52, 1.5, 2, 2, 2])
+    c = np.arange(t.size - k - 1, dtype=np.float32)
+    x = np.linspace(0, 2, 9, dtype=np.float32)
+    with pytest.warns(RuntimeWarning, match=r"knot spans t\[4\]\.\.t\[5\] are not resolved"):
+        BSpline(t, c, k)(x)
+    with pytest.warns(RuntimeWarning, match=r"t\[4\]\.\.t\[5\]"):  # derivative: same indices
+        BSpline(t, c, k)(x, 1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        tc = _hard_knots("clustered", k)
+        BSpline(tc, np.ones(tc.size - k - 1, np.float32), k)(x)
+        BSpline(t, c.astype(np.float64), k)(x)  # float64: nothing to warn about
+    with pytest.raises(ValueError, match=r"beyond the float32 range"):
+        BSpline([0, 0, 1, 1e39], np.ones(2, np.float32), 1)(np.float32([0.5]))
+
+
 # ---------------------------------------------------------------------- class and dtypes
 
 
@@ -428,6 +561,23 @@ def test_class_attributes_and_derivative(backend):
         assert d.k == k - nu and d.t.size == ds.t.size
         np.testing.assert_allclose(d(x), ds(x), rtol=0, atol=1e-11 * np.abs(ds(x)).max())
         np.testing.assert_allclose(s(x, nu), ds(x), rtol=0, atol=1e-11 * np.abs(ds(x)).max())
+
+
+@pytest.mark.parametrize("nu", [1, 2])
+def test_derivative_keeps_the_dtype(backend, dtype, nu):
+    # the rule of every method that returns a new curve (as Bezier's): coefficients computed in
+    # float64 and rounded once to the dtype of c; values within the bound of that dtype
+    rng = np.random.default_rng(60 + nu)
+    k, n = 3, 12
+    t = random_knots(rng, k, n)
+    c = rng.normal(size=(n, 3)).astype(dtype)
+    d = BSpline(t, c, k, backend=backend).derivative(nu)
+    cd = ref.bspline_derivative_coefficients(t, c.astype(np.float64), k, nu)[1]
+    assert d.c.dtype == np.dtype(dtype) and d.k == k - nu
+    np.testing.assert_array_equal(d.c, cd.astype(dtype))
+    x = inside_points(rng, t, k, 50).astype(dtype)
+    want = SciBSpline(t, c.astype(np.float64), k)(x.astype(np.float64), nu)
+    check(d(x), want, dtype, k - nu, np.abs(cd).max())
 
 
 def test_dtype_promotion():
