@@ -37,6 +37,12 @@ _EXPORTS: dict[str, str] = {
     "DistortionModel": "distortion",
     "FitStats": "distortion",
     "load_model": "distortion",
+    # frames under a warp (normals, orientations)
+    "transform_normals": "frames",
+    "polar_rotation": "frames",
+    "correct_rotations": "frames",
+    "quaternion_to_matrix": "frames",
+    "matrix_to_quaternion": "frames",
     # point-cloud files
     "open_cloud": "io",
     "read_points": "io",

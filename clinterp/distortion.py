@@ -436,6 +436,207 @@ class DistortionModel:
             vals[mask] = np.nan
         return vals, n_out
 
+    def jacobian(
+        self,
+        points: ArrayLike,
+        *,
+        outside: str = "extrapolate",
+        return_points: bool = False,
+        backend: str = "opencl",
+        device: Any = None,
+        chunk: int | None = None,
+    ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+        """Jacobian of the correction, ``J = I + dD/dx``, at measured points.
+
+        One kernel pass gives the corrected points and ``J`` together (the basis derivatives
+        come from the same recurrence as the basis).
+
+        Parameters
+        ----------
+        points : array_like, shape (..., 3)
+            Measured points.
+        outside : {"extrapolate", "clamp", "nan", "raise"}
+            As in :meth:`correct`. Under ``"clamp"`` the displacement is constant along an axis
+            on which the point is clamped, so that column of ``dD/dx`` is 0 (and, for
+            ``clamp_rule="point"``, the identity's too: the point itself is held).
+        return_points : bool
+            Also return the corrected points: ``(corrected, J)``.
+        backend, device, chunk
+            As in :meth:`correct`.
+
+        Returns
+        -------
+        ndarray, shape (..., 3, 3)
+            ``J[..., i, a] = d corrected_i / d x_a``, in the points' dtype.
+        """
+        corrected, jac = self._with_jacobian(points, outside, backend, device, chunk)
+        if not isinstance(return_points, (bool, np.bool_)):
+            raise TypeError(f"return_points must be a bool, got {return_points!r}")
+        return (corrected, jac) if return_points else jac
+
+    def _with_jacobian(self, points: ArrayLike, outside: str, backend: str, device: Any,
+                       chunk: int | None) -> tuple[np.ndarray, np.ndarray]:
+        p = as_real_array(points, "points", min_ndim=1)
+        if p.shape[-1] != 3:
+            raise ValueError(f"points must have shape (..., 3), got shape {p.shape}")
+        check_outside(outside)
+        check_backend(backend)
+        lead = p.shape[:-1]
+        flat = p.reshape(-1, 3)
+        lo, hi = self.box
+        point_rule = self.clamp_rule == "point"
+        if self.basis == "bernstein":
+            if backend == "numpy":
+                from .reference.tensor import tensor_bernstein_correct_jacobian
+
+                vals, jac = tensor_bernstein_correct_jacobian(self.coefficients, lo, hi, flat,
+                                                              outside, point_rule)
+            else:
+                from .tensor import _bernstein_cl, _check_chunk
+
+                vals, jac = _bernstein_cl(self.coefficients, lo, hi, flat, outside, device,
+                                          _check_chunk(chunk), None, disp=True,
+                                          clamp_point=point_rule, jac=True)
+        else:
+            vals, jac = self._bspline_jacobian(flat, outside, backend, device, chunk)
+        return vals.reshape((*lead, 3)), jac.reshape((*lead, 3, 3))
+
+    def _bspline_jacobian(self, flat: np.ndarray, outside: str, backend: str, device: Any,
+                          chunk: int | None) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`_correct_bspline` with the Jacobian (the local frame on the host)."""
+        dt = result_dtype(flat)
+        lo, hi = self.box
+        x64 = flat.astype(np.float64)
+        if outside == "raise":
+            raise_if_outside(x64, lo, hi)
+        xl = x64 - lo
+        w = hi - lo
+        off = (xl < 0) | (xl > w)  # (n, 3) per axis
+        base = x64
+        eye = np.broadcast_to(np.eye(3), (flat.shape[0], 3, 3)).copy()
+        if outside == "clamp":
+            xl = np.clip(xl, 0.0, w)
+            if self.clamp_rule == "point":
+                base = np.clip(x64, lo, hi)
+                eye[off[:, None, :] & np.eye(3, dtype=bool)] = 0.0
+        d, jd = self._local_spline(dt).jacobian(xl.astype(dt), extrapolate=True,
+                                                return_values=True, backend=backend,
+                                                device=device, chunk=chunk)
+        jd = jd.astype(np.float64)
+        if outside == "clamp":
+            jd[np.broadcast_to(off[:, None, :], jd.shape)] = 0.0
+        vals = (base + d).astype(dt)
+        jac = (eye + jd).astype(dt)
+        if outside == "nan":
+            bad = off.any(axis=1)
+            vals[bad] = np.nan
+            jac[bad] = np.nan
+        return vals, jac
+
+    def correct_normals(
+        self,
+        points: ArrayLike,
+        normals: ArrayLike,
+        *,
+        outside: str = "extrapolate",
+        return_points: bool = False,
+        backend: str = "opencl",
+        device: Any = None,
+        chunk: int | None = None,
+    ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+        """Surface normals carried through the correction: ``n' = normalize(J^-T n)``.
+
+        A normal must stay orthogonal to the surface's tangents, which move with ``J``; so it
+        moves with the inverse transpose (computed from the cofactors, see
+        :func:`clinterp.frames.transform_normals`), renormalised.
+
+        Parameters
+        ----------
+        points : array_like, shape (..., 3)
+            Measured points the normals belong to.
+        normals : array_like, shape (..., 3)
+            Their normals (any length; zero normals stay zero).
+        outside : str
+            As in :meth:`jacobian`.
+        return_points : bool
+            Also return the corrected points (same pass): ``(corrected, normals)``.
+        backend, device, chunk
+            As in :meth:`correct`.
+
+        Returns
+        -------
+        ndarray, shape (..., 3)
+            Unit normals, in the dtype of ``normals``.
+        """
+        from .frames import transform_normals
+
+        nn = as_real_array(normals, "normals", min_ndim=1, finite=False)
+        pp = np.shape(points)
+        if nn.shape != pp:
+            raise ValueError(f"normals must have the shape of points {pp}, got {nn.shape}")
+        if not isinstance(return_points, (bool, np.bool_)):
+            raise TypeError(f"return_points must be a bool, got {return_points!r}")
+        corrected, jac = self._with_jacobian(points, outside, backend, device, chunk)
+        out = transform_normals(jac, nn)
+        return (corrected, out) if return_points else out
+
+    def correct_poses(
+        self,
+        positions: ArrayLike,
+        rotations: ArrayLike,
+        *,
+        outside: str = "extrapolate",
+        backend: str = "opencl",
+        device: Any = None,
+        chunk: int | None = None,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Correct 6-DoF poses: positions through the field, orientations by its local rotation.
+
+        The orientation ``R`` becomes ``Q R``, ``Q`` the rotation factor of the polar
+        decomposition ``J = Q S`` of the correction's Jacobian at the position (the rotation
+        closest to ``J``; the stretch ``S`` has no meaning for a frame).
+
+        This is right when the distortion is a **spatial warp** that carries everything at a
+        point with it: a scanner's or camera's reconstruction error, photogrammetric
+        deformation, a sensor mounted on a deformed structure. It is **not** right for an
+        electromagnetic tracker, whose orientation error is a field of its own (the sensor's
+        coils see a distorted magnetic field, which rotates the reported frame independently of
+        how positions are displaced): calibrate such a tracker's orientation with its own model.
+
+        Parameters
+        ----------
+        positions : array_like, shape (..., 3)
+            Measured positions.
+        rotations : array_like, shape (..., 3, 3) or (..., 4)
+            Measured orientations: rotation matrices, or unit quaternions ``(x, y, z, w)``
+            (scalar last, like :class:`scipy.spatial.transform.Rotation`).
+        outside, backend, device, chunk
+            As in :meth:`jacobian`.
+
+        Returns
+        -------
+        positions, rotations : ndarray
+            Corrected positions (dtype of ``positions``) and orientations in the representation
+            and dtype given (quaternions canonical, ``w >= 0``).
+
+        Raises
+        ------
+        ValueError
+            Bad shapes, rotations that are not rotations, or a Jacobian that is not orientation
+            preserving (``det J <= 0``: the field folds there).
+        """
+        from .frames import correct_rotations
+
+        rr = as_real_array(rotations, "rotations", min_ndim=1, finite=False)
+        lead = np.shape(positions)[:-1]
+        if rr.shape not in ((*lead, 3, 3), (*lead, 4)):
+            raise ValueError(
+                f"rotations must have shape {(*lead, 3, 3)} (matrices) or {(*lead, 4)} "
+                f"(quaternions x, y, z, w) to match positions {np.shape(positions)}, got "
+                f"{rr.shape}")
+        corrected, jac = self._with_jacobian(positions, outside, backend, device, chunk)
+        return corrected, correct_rotations(jac, rr)
+
     def correct_records(
         self,
         records: np.ndarray,

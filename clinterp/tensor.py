@@ -22,12 +22,15 @@ from .reference.tensor import (
     _check_coefficients,
     check_box,
     check_bspline_args,
+    check_nu,
     check_points,
     check_records,
     outside_mask,
     raise_if_outside,
     tensor_bernstein_evaluate,
+    tensor_bernstein_jacobian,
     tensor_bspline_evaluate,
+    tensor_bspline_jacobian,
 )
 
 __all__ = [
@@ -193,9 +196,10 @@ def _bernstein_cl(
     stats: dict | None,
     disp: bool = False,
     clamp_point: bool = False,
-) -> np.ndarray:
+    jac: bool = False,
+) -> Any:
     """The kernel launch of :func:`tensor_bernstein_evaluate_cl` (and of the displacement
-    twin, ``disp=True``) on validated arguments."""
+    twin, ``disp=True``) on validated arguments; with ``jac``, ``(values, jacobian)``."""
     ndim = lo.size
     degrees = tuple(s - 1 for s in c.shape[:ndim])
     vshape = c.shape[ndim:]
@@ -214,22 +218,29 @@ def _bernstein_cl(
     lanes = 8 if dtype == np.float64 else 16
     if stats is not None:
         stats.update(kernel_s=0.0, chunks=0, chunk=0, n_outside=0)
+    shape = (*x.shape[:-1], *vshape)
     if nv == 0 or n == 0:
         if count and n:
             assert stats is not None
             stats["n_outside"] = int(np.count_nonzero(outside_mask(xf, lo, hi)))
-        return np.empty((*x.shape[:-1], *vshape), dtype=dtype)
+        empty = np.empty(shape, dtype=dtype)
+        return (empty, np.empty((*shape, ndim), dtype=dtype)) if jac else empty
     box = displacement_box(lo, hi, dtype) if disp else np.concatenate([lo, hi]).astype(dtype)
     cf = c.astype(dtype, copy=False).reshape(-1, nv)
     parts = []
-    groups = [(0, nv)] if disp else _value_groups(nv, cf.shape[0])
+    jparts = []
+    # the Jacobian kernel does about twice the multiply-adds per coefficient and component
+    groups = [(0, nv)] if disp else _value_groups(nv, cf.shape[0] * (2 if jac else 1))
     for g, (v0, v1) in enumerate(groups):
-        defines = {"KIND": 0, "NDIM": ndim, "NV": v1 - v0, "DISP": int(disp)}
+        defines = {"KIND": 0, "NDIM": ndim, "NV": v1 - v0, "DISP": int(disp), "JAC": int(jac)}
         for a, d in enumerate(degrees):
             defines[f"D{a}"] = d
         prog = rt.program("tensor", dtype, defines)
         # the flags are written only when counting (np.empty: untouched pages cost nothing)
-        outputs: list[tuple[tuple[int, ...], Any]] = [((v1 - v0,), dtype), ((), np.uint8)]
+        outputs: list[tuple[tuple[int, ...], Any]] = [((v1 - v0,), dtype)]
+        if jac:
+            outputs.append(((v1 - v0, ndim), dtype))
+        outputs.append(((), np.uint8))
         part_stats: dict = {}
         res = engine.launch(
             rt, prog, "tensor_bernstein", n=n, inputs=[xf], outputs=outputs,
@@ -241,10 +252,15 @@ def _bernstein_cl(
         _merge_stats(stats, part_stats)
         if count and g == 0:
             assert stats is not None
-            stats["n_outside"] = int(np.count_nonzero(res[1]))
+            stats["n_outside"] = int(np.count_nonzero(res[-1]))
         parts.append(res[0])
+        if jac:
+            jparts.append(res[1])
     out = parts[0] if len(parts) == 1 else np.concatenate(parts, axis=1)
-    return out.reshape((*x.shape[:-1], *vshape))
+    if not jac:
+        return out.reshape(shape)
+    jout = jparts[0] if len(jparts) == 1 else np.concatenate(jparts, axis=1)
+    return out.reshape(shape), jout.reshape((*shape, ndim))
 
 
 def tensor_bernstein_records_cl(
@@ -373,6 +389,23 @@ def tensor_bspline_evaluate_cl(
         raise TypeError(f"extrapolate must be a bool, got {extrapolate!r}")
     x = check_points(x, ndim)
     chunk = _check_chunk(chunk)
+    return _bspline_cl(t, c, ks, x, bool(extrapolate), device, chunk, stats)
+
+
+def _bspline_cl(
+    t: tuple[np.ndarray, ...],
+    c: np.ndarray,
+    ks: tuple[int, ...],
+    x: np.ndarray,
+    extrapolate: bool,
+    device: Any,
+    chunk: int | None,
+    stats: dict | None,
+    jac: bool = False,
+) -> Any:
+    """The kernel launch of :func:`tensor_bspline_evaluate_cl` on validated arguments; with
+    ``jac``, ``(values, jacobian)`` from one pass."""
+    ndim = len(t)
     vshape = c.shape[ndim:]
     nv = int(np.prod(vshape, dtype=np.int64))
     _check_kernel_shape(ndim, ks)
@@ -393,25 +426,71 @@ def tensor_bspline_evaluate_cl(
         off += t[a].size
     if stats is not None:
         stats.update(kernel_s=0.0, chunks=0, chunk=0)
+    shape = (*x.shape[:-1], *vshape)
     if nv == 0 or xf.shape[0] == 0:
-        return np.empty((*x.shape[:-1], *vshape), dtype=dtype)
+        empty = np.empty(shape, dtype=dtype)
+        return (empty, np.empty((*shape, ndim), dtype=dtype)) if jac else empty
     knots = np.concatenate(t).astype(dtype)
     cf = c.astype(dtype, copy=False).reshape(-1, nv)
-    parts = []
-    for v0, v1 in _value_groups(nv, int(np.prod([k + 1 for k in ks]))):
+    parts, jparts = [], []
+    terms = int(np.prod([k + 1 for k in ks])) * (2 if jac else 1)
+    for v0, v1 in _value_groups(nv, terms):
         part_stats: dict = {}
-        prog = rt.program("tensor", dtype, {"KIND": 1, "NDIM": ndim, "NV": v1 - v0, **degrees})
-        (part,) = engine.launch(
+        prog = rt.program("tensor", dtype, {"KIND": 1, "NDIM": ndim, "NV": v1 - v0,
+                                            "JAC": int(jac), **degrees})
+        outputs: list[tuple[tuple[int, ...], Any]] = [((v1 - v0,), dtype)]
+        if jac:
+            outputs.append(((v1 - v0, ndim), dtype))
+        res = engine.launch(
             rt, prog, "tensor_bspline", n=xf.shape[0], inputs=[xf],
-            outputs=[((v1 - v0,), dtype)],
+            outputs=outputs,
             consts=[np.ascontiguousarray(cf[:, v0:v1]).reshape(-1), knots, meta],
             scalars=[np.int32(bool(extrapolate))], chunk=chunk, local_size=_LOCAL_SIZE,
             stats=part_stats,
         )
         _merge_stats(stats, part_stats)
-        parts.append(part)
+        parts.append(res[0])
+        if jac:
+            jparts.append(res[1])
     out = parts[0] if len(parts) == 1 else np.concatenate(parts, axis=1)
-    return out.reshape((*x.shape[:-1], *vshape))
+    if not jac:
+        return out.reshape(shape)
+    jout = jparts[0] if len(jparts) == 1 else np.concatenate(jparts, axis=1)
+    return out.reshape(shape), jout.reshape((*shape, ndim))
+
+
+def bernstein_derivative_coefficients(
+    c: np.ndarray, lo: np.ndarray, hi: np.ndarray, nu: tuple[int, ...]
+) -> np.ndarray:
+    """Coefficients of ``d^nu P / dx^nu`` in the Bernstein basis of degrees ``d_a - nu_a`` on the
+    same box: ``nu_a`` times ``c' = d (c[1:] - c[:-1]) / (hi - lo)`` along axis ``a`` (float64);
+    an order above the degree gives the zero polynomial of degree 0 on that axis."""
+    out = np.asarray(c, dtype=np.float64)
+    for a, m in enumerate(nu):
+        for _ in range(m):
+            d = out.shape[a] - 1
+            if d == 0:
+                shape = list(out.shape)
+                shape[a] = 1
+                out = np.zeros(shape)
+                break
+            out = d * np.diff(out, axis=a) / (hi[a] - lo[a])
+    return out
+
+
+def _zero_clamped(vals: np.ndarray, x: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                  axes: Any, nd: int) -> np.ndarray:
+    """Zero the rows of ``vals`` whose point is outside ``[lo, hi]`` on one of ``axes`` (the
+    derivative of a clamped polynomial along a clamped axis). ``vals``: ``(m, *rest)``."""
+    axes = [a for a in axes]
+    if not axes:
+        return vals
+    x64 = x.reshape(-1, nd).astype(np.float64)
+    bad = ((x64[:, axes] < lo[axes]) | (x64[:, axes] > hi[axes])).any(axis=1)
+    if bad.any():
+        vals = np.array(vals, copy=True)
+        vals.reshape(bad.size, -1)[bad] = 0.0
+    return vals
 
 
 class TensorBernstein:
@@ -494,22 +573,102 @@ class TensorBernstein:
             f"lo={self.lo.tolist()}, hi={self.hi.tolist()})"
         )
 
+    def derivative(self, nu: Any) -> TensorBernstein:
+        """The partial derivative ``d^|nu| P / dx_1^nu_1 ... dx_N^nu_N`` as a polynomial.
+
+        Parameters
+        ----------
+        nu : sequence of N int
+            Order per axis (>= 0).
+
+        Returns
+        -------
+        TensorBernstein
+            Degrees ``max(d_a - nu_a, 0)``, the same box, backend and device; coefficients in
+            the dtype of ``c`` (formed in float64, rounded once).
+        """
+        nus = check_nu(nu, self.ndim)
+        c = bernstein_derivative_coefficients(self.c, self.lo, self.hi, nus)
+        return TensorBernstein(c.astype(self.c.dtype), self.lo, self.hi, ndim=self.ndim,
+                               backend=self.backend, device=self.device)
+
+    def jacobian(
+        self,
+        x: ArrayLike,
+        *,
+        outside: str = "extrapolate",
+        return_values: bool = False,
+        backend: str | None = None,
+        device: Any = None,
+        chunk: int | None = None,
+    ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+        """All first partial derivatives at ``x``, in one kernel pass with the values.
+
+        The basis derivatives come from the same triangle as the basis
+        (``d/du B_{k,d} = d (B_{k-1,d-1} - B_{k,d-1})``), and the values and the N partials are
+        contracted together: about twice the multiply-adds of the values alone.
+
+        Parameters
+        ----------
+        x : array_like, shape (..., N)
+            Points.
+        outside : {"extrapolate", "clamp", "nan", "raise"}
+            As in :meth:`__call__`; under ``"clamp"`` the partial along an axis on which the
+            point is clamped is 0 (the clamped polynomial is constant along it).
+        return_values : bool
+            Also return the values (computed in the same pass).
+        backend, device, chunk
+            As in :meth:`__call__`.
+
+        Returns
+        -------
+        jacobian : ndarray
+            Shape ``x.shape[:-1] + value_shape + (N,)``: ``[..., a] = dP/dx_a``.
+        values : ndarray
+            Only with ``return_values=True``, first: ``(values, jacobian)``.
+
+        Notes
+        -----
+        float32 partials are within about ``GROWTH * eps32 * max|c'|`` of the float64 ones,
+        ``c'`` the derivative coefficients ``d (c_{k+1} - c_k) / (hi - lo)``, with the growth
+        constant of the values (``tests/_tol.py``, "tensor_bernstein").
+        """
+        backend = check_backend(backend if backend is not None else self.backend)
+        device = device if device is not None else self.device
+        outside = check_outside(outside)
+        if not isinstance(return_values, (bool, np.bool_)):
+            raise TypeError(f"return_values must be a bool, got {return_values!r}")
+        chunk = _check_chunk(chunk)
+        x = check_points(x, self.ndim)
+        if backend == "numpy":
+            vals, jac = tensor_bernstein_jacobian(self.c, self.lo, self.hi, x, outside)
+        else:
+            vals, jac = _bernstein_cl(self.c, self.lo, self.hi, x, outside, device, chunk,
+                                      None, jac=True)
+        return (vals, jac) if return_values else jac
+
     def __call__(
         self,
         x: ArrayLike,
         *,
+        nu: Any = None,
         outside: str = "extrapolate",
         return_outside: bool = False,
         backend: str | None = None,
         device: Any = None,
         chunk: int | None = None,
     ) -> np.ndarray | tuple[np.ndarray, int]:
-        """Evaluate at the points ``x``.
+        """Evaluate at the points ``x`` (or a partial derivative there).
 
         Parameters
         ----------
         x : array_like, shape (..., N)
             Points (not scaled: the box is applied here).
+        nu : sequence of N int, optional
+            Orders of a partial derivative per axis, with respect to ``x``
+            (like ``scipy.interpolate.NdBSpline(...)(x, nu=)``): the kernels evaluate the
+            derivative polynomial (:meth:`derivative`), the reference differentiates the basis.
+            Under ``outside="clamp"``, 0 for points clamped on an axis with ``nu_a > 0``.
         outside : {"extrapolate", "clamp", "nan", "raise"}
             Points outside the box: evaluate the polynomial there, clamp ``u`` to ``[0, 1]``, give
             NaN, or raise :class:`~clinterp.errors.OutsideDomainError` before any work.
@@ -528,6 +687,15 @@ class TensorBernstein:
             Shape ``x.shape[:-1] + value_shape``.
         n_outside : int
             Only with ``return_outside=True``.
+
+        Notes
+        -----
+        float32: within ``GROWTH * eps32 * S`` of the float64 evaluation at the same float32
+        points and coefficients, ``GROWTH = (dsum (13 + 4R) + N) / 2 + 1`` (``dsum`` the sum of
+        the degrees, ``R = max(|lo|, |hi|) / (hi - lo)`` from rounding the box, ``S = max|c|``
+        inside the box): derived and tested in ``tests/_tol.py`` ("tensor_bernstein"). For a
+        correction field at large coordinates use :class:`~clinterp.DistortionModel`, which
+        evaluates a displacement in the box's frame and is exact to an ulp.
         """
         backend = check_backend(backend if backend is not None else self.backend)
         device = device if device is not None else self.device
@@ -535,15 +703,23 @@ class TensorBernstein:
         if not isinstance(return_outside, (bool, np.bool_)):
             raise TypeError(f"return_outside must be a bool, got {return_outside!r}")
         chunk = _check_chunk(chunk)
+        nus = check_nu(nu, self.ndim)
         x = check_points(x, self.ndim)
         if backend == "numpy":
-            vals = tensor_bernstein_evaluate(self.c, self.lo, self.hi, x, outside)
+            vals = tensor_bernstein_evaluate(self.c, self.lo, self.hi, x, outside, nu=nus)
             if not return_outside:
                 return vals
             xd = x.astype(result_dtype(x, self.c), copy=False)
             return vals, int(np.count_nonzero(outside_mask(xd, self.lo, self.hi)))
+        c = self.c
+        if any(nus):
+            c = bernstein_derivative_coefficients(self.c, self.lo, self.hi, nus).astype(
+                self.c.dtype)
         stats: dict | None = {} if return_outside else None
-        vals = _bernstein_cl(self.c, self.lo, self.hi, x, outside, device, chunk, stats)
+        vals = _bernstein_cl(c, self.lo, self.hi, x, outside, device, chunk, stats)
+        if outside == "clamp" and any(nus):
+            vals = _zero_clamped(vals, x, self.lo, self.hi,
+                                 [a for a in range(self.ndim) if nus[a]], self.ndim)
         if not return_outside:
             return vals
         assert stats is not None
@@ -607,21 +783,107 @@ class TensorBSpline:
             f"value_shape={self.value_shape}, extrapolate={self.extrapolate})"
         )
 
-    def __call__(
+    def derivative(self, nu: Any) -> TensorBSpline:
+        """The partial derivative ``d^|nu| S / dx_1^nu_1 ... dx_N^nu_N`` as a tensor B-spline.
+
+        Parameters
+        ----------
+        nu : sequence of N int
+            Order per axis (>= 0).
+
+        Returns
+        -------
+        TensorBSpline
+            Degrees ``k_a - nu_a`` on knots ``t_a[nu_a:-nu_a]`` (per axis, as
+            :func:`clinterp.reference.bspline.bspline_derivative_coefficients`), the same
+            defaults; coefficients in the dtype of ``c``.
+        """
+        from .reference.bspline import bspline_derivative_coefficients
+
+        nus = check_nu(nu, self.ndim)
+        t = list(self.t)
+        k = list(self.k)
+        c = self.c.astype(np.float64)
+        for a, m in enumerate(nus):
+            if m == 0:
+                continue
+            moved = np.moveaxis(c, a, 0)
+            ta, ca, ka = bspline_derivative_coefficients(t[a], moved, k[a], m)
+            c = np.moveaxis(ca, 0, a)
+            t[a], k[a] = ta, ka
+        return TensorBSpline(tuple(t), c.astype(self.c.dtype), tuple(k),
+                             extrapolate=self.extrapolate, backend=self.backend,
+                             device=self.device)
+
+    def jacobian(
         self,
         x: ArrayLike,
         *,
         extrapolate: bool | None = None,
+        return_values: bool = False,
         backend: str | None = None,
         device: Any = None,
         chunk: int | None = None,
-    ) -> np.ndarray:
-        """Evaluate at the points ``x``.
+    ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+        """All first partial derivatives at ``x``, in one kernel pass with the values.
+
+        The basis derivatives come from the last step of the Cox-de Boor triangle
+        (``N'_{i,k} = k (N_{i,k-1} / (t_{i+k} - t_i) - N_{i+1,k-1} / (t_{i+k+1} - t_{i+1}))``,
+        whose quotients that step already forms).
 
         Parameters
         ----------
         x : array_like, shape (..., N)
             Points.
+        extrapolate : bool, optional
+            Overrides the object's default (False: NaN outside the base intervals).
+        return_values : bool
+            Also return the values: ``(values, jacobian)``.
+        backend, device, chunk
+            As in :meth:`__call__`.
+
+        Returns
+        -------
+        ndarray
+            Shape ``x.shape[:-1] + value_shape + (N,)``: ``[..., a] = dS/dx_a``.
+        """
+        backend = check_backend(backend if backend is not None else self.backend)
+        device = device if device is not None else self.device
+        if extrapolate is None:
+            extrapolate = self.extrapolate
+        if not isinstance(extrapolate, (bool, np.bool_)):
+            raise TypeError(f"extrapolate must be a bool, got {extrapolate!r}")
+        if not isinstance(return_values, (bool, np.bool_)):
+            raise TypeError(f"return_values must be a bool, got {return_values!r}")
+        chunk = _check_chunk(chunk)
+        x = check_points(x, self.ndim)
+        if backend == "numpy":
+            vals, jac = tensor_bspline_jacobian(self.t, self.c, self.k, x, bool(extrapolate))
+        else:
+            vals, jac = _bspline_cl(self.t, self.c, self.k, x, bool(extrapolate), device,
+                                    chunk, None, jac=True)
+        return (vals, jac) if return_values else jac
+
+    def __call__(
+        self,
+        x: ArrayLike,
+        *,
+        nu: Any = None,
+        extrapolate: bool | None = None,
+        backend: str | None = None,
+        device: Any = None,
+        chunk: int | None = None,
+    ) -> np.ndarray:
+        """Evaluate at the points ``x`` (or a partial derivative there).
+
+        Parameters
+        ----------
+        x : array_like, shape (..., N)
+            Points.
+        nu : sequence of N int, optional
+            Orders of a partial derivative per axis, as ``NdBSpline(...)(x, nu=)``: the
+            kernels evaluate the derivative spline (:meth:`derivative`), the reference
+            differentiates the basis.
         extrapolate : bool, optional
             Overrides the object's default.
         backend : {"opencl", "numpy"}, optional
@@ -643,9 +905,12 @@ class TensorBSpline:
         if not isinstance(extrapolate, (bool, np.bool_)):
             raise TypeError(f"extrapolate must be a bool, got {extrapolate!r}")
         chunk = _check_chunk(chunk)
+        nus = check_nu(nu, self.ndim)
         x = check_points(x, self.ndim)
         if backend == "numpy":
-            return tensor_bspline_evaluate(self.t, self.c, self.k, x, bool(extrapolate))
+            return tensor_bspline_evaluate(self.t, self.c, self.k, x, bool(extrapolate),
+                                           nu=nus)
+        spl = self.derivative(nus) if any(nus) else self
         return tensor_bspline_evaluate_cl(
-            self.t, self.c, self.k, x, bool(extrapolate), device=device, chunk=chunk
+            spl.t, spl.c, spl.k, x, bool(extrapolate), device=device, chunk=chunk
         )

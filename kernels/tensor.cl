@@ -23,6 +23,16 @@
  * not share them): the interval by binary search in each knot vector, the k+1 non-zero basis
  * values by the Cox-de Boor triangle (de Boor's BSPLVB), then the same axis-by-axis contraction
  * over the (k0+1)x..x(k(N-1)+1) block of coefficients.
+ *
+ * Variants by compile-time switch:
+ * - DISP=1 (tensor_bernstein, the LAS record kernel): the polynomial is a displacement field D
+ *   and the result is x + D(x), with the local coordinate x - lo taken from the box corner split
+ *   into two reals (float32 points at UTM coordinates lose nothing before D is evaluated).
+ * - JAC=1 (tensor_bernstein, tensor_bspline): also the N first partials of every component, in
+ *   the same pass: the basis derivatives come from the same triangle (Bernstein: from the
+ *   degree d-1 row; B-spline: from the quotients of BSPLVB's last step), and the values and
+ *   partials are contracted together (LEVEL/INNER), about twice the multiply-adds of the values.
+ *   Measured, 3-D degree 5 float32 with DISP: 40 % of the value-only points/s.
  */
 
 #ifndef KIND
@@ -142,6 +152,57 @@ typedef struct __attribute__((packed)) {
         }                                                    \
     } while (0)
 
+/* b[0..D] as BERNSTEIN, and db[0..D] = scale * d/du b (scale = D / (hi - lo): d/dx), from the
+ * degree D-1 values of the same triangle: d/du B_{k,D} = D (B_{k-1,D-1} - B_{k,D-1}). */
+#define BERNSTEIN_D(b, db, D, u, scale)                             \
+    do {                                                            \
+        const vec_t u_ = (u);                                       \
+        const vec_t w_ = (vec_t)(REAL(1)) - u_;                     \
+        const vec_t s_ = (vec_t)(scale);                            \
+        b[0] = (vec_t)(REAL(1));                                    \
+        db[0] = (vec_t)(REAL(0));                                   \
+        UNROLL for (int j_ = 1; j_ <= (D); ++j_) {                  \
+            if (j_ == (D)) {                                        \
+                db[0] = -(b[0] * s_);                               \
+                UNROLL for (int k_ = 1; k_ < (D); ++k_)             \
+                    db[k_] = (b[k_ - 1] - b[k_]) * s_;              \
+                db[D] = b[(D) > 0 ? (D) - 1 : 0] * s_;              \
+            }                                                       \
+            b[j_] = u_ * b[j_ - 1];                                 \
+            UNROLL for (int k_ = j_ - 1; k_ > 0; --k_)              \
+                b[k_] = w_ * b[k_] + u_ * b[k_ - 1];                \
+            b[0] = w_ * b[0];                                       \
+        }                                                           \
+    } while (0)
+
+#ifndef JAC
+#define JAC 0 /* 1: tensor_bernstein also writes the first partial derivatives (KIND 0) */
+#endif
+#if JAC
+/* per axis: lanes clamped on that axis (outside == OUTSIDE_CLAMP), whose partials vanish */
+#define CLAMPED(a, m) clm_[a] = (outside == OUTSIDE_CLAMP) ? (m) : (mask_t)(0)
+#else
+#define CLAMPED(a, m)
+#endif
+
+/* Values and first partials together (JAC builds), contracted last axis first: at the level of
+ * axes L..N-1 the sums are indexed by pattern p (0: no derivative; 1 + a - L: d/dx_a), and one
+ * more axis L-1 maps old -> new as new[0] += old[0] b, new[1] += old[0] db,
+ * new[p + 1] += old[p] b (p >= 1). Innermost, the coefficient is old[0]. The types are those of
+ * the arguments (vectors in tensor_bernstein, scalars in tensor_bspline). */
+#define LEVEL(nw, od, NOLD, i, b, db)                                                      \
+    UNROLL for (int v = 0; v < NV; ++v) {                                                  \
+        ACC(nw[0][v], i, od[0][v], b[i]);                                                  \
+        ACC(nw[1][v], i, od[0][v], db[i]);                                                 \
+        UNROLL for (int p = 1; p < (NOLD); ++p) ACC(nw[p + 1][v], i, od[p][v], b[i]);      \
+    }
+#define INNER(nw, i, cexpr, b, db)                                                         \
+    UNROLL for (int v = 0; v < NV; ++v) {                                                  \
+        const real_t c_ = cexpr;                                                           \
+        ACC(nw[0][v], i, c_, b[i]);                                                        \
+        ACC(nw[1][v], i, c_, db[i]);                                                       \
+    }
+
 #define X_ARGS global const real_t *restrict x
 
 
@@ -166,6 +227,7 @@ typedef struct __attribute__((packed)) {
         const real_t w_ = box[2 * NDIM + a];                                        \
         const mask_t below_ = xl_ < (vec_t)(REAL(0)), above_ = xl_ > (vec_t)w_;     \
         out_m = out_m | below_ | above_;                                            \
+        CLAMPED(a, below_ | above_);                                                \
         u[a] = xl_ / (vec_t)w_;                                                     \
         xb_[a] = xa_;                                                              \
         if (outside == OUTSIDE_CLAMP) {                                             \
@@ -181,7 +243,9 @@ typedef struct __attribute__((packed)) {
     {                                                                               \
         const vec_t xa_ = (xv);                                                     \
         const real_t lo_ = box[a], hi_ = box[NDIM + a];                             \
-        out_m = out_m | (xa_ < (vec_t)lo_) | (xa_ > (vec_t)hi_);                    \
+        const mask_t o_ = (xa_ < (vec_t)lo_) | (xa_ > (vec_t)hi_);                  \
+        out_m = out_m | o_;                                                         \
+        CLAMPED(a, o_);                                                             \
         u[a] = (xa_ - (vec_t)lo_) / (vec_t)(hi_ - lo_);                             \
         if (outside == OUTSIDE_CLAMP)                                               \
             u[a] = u[a] < (vec_t)(REAL(0)) ? (vec_t)(REAL(0))                       \
@@ -205,6 +269,9 @@ typedef struct __attribute__((packed)) {
 #if KIND == 0 || KIND == 2
 #if KIND == 0
 kernel void tensor_bernstein(const int n, X_ARGS, global real_t *restrict out,
+#if JAC
+                             global real_t *restrict jac,
+#endif
                              global uchar *restrict flags, global const real_t *restrict coef,
                              global const real_t *restrict box, const int outside,
                              const int count, const int clamp_point)
@@ -276,25 +343,81 @@ kernel void tensor_bernstein_records(const int n, global uchar *restrict rec,
 #if DISP
     vec_t xb_[NDIM];
 #endif
+#if JAC
+    /* d/dx = (D_a / w_a) d/du: the width is box[NDIM + a] - box[a] (plain) or box[2 NDIM + a] */
+#if DISP
+#define WIDTH(a) box[2 * NDIM + (a)]
+#else
+#define WIDTH(a) (box[NDIM + (a)] - box[a])
+#endif
+    mask_t clm_[NDIM];
+#define BASIS(a, b, db, D) \
+    vec_t b[(D) + 1], db[(D) + 1]; \
+    BERNSTEIN_D(b, db, D, u[a], (REAL(D) / WIDTH(a))); \
+    UNROLL for (int k_ = 0; k_ <= (D); ++k_) db[k_] = clm_[a] ? (vec_t)(REAL(0)) : db[k_]
+#else
+#define BASIS(a, b, db, D) vec_t b[(D) + 1]; BERNSTEIN(b, D, u[a])
+#endif
     AXIS(0, xs[0]);
-    vec_t b0[K0];
-    BERNSTEIN(b0, D0, u[0]);
+    BASIS(0, b0, e0, D0);
 #if NDIM > 1
     AXIS(1, xs[1]);
-    vec_t b1[K1];
-    BERNSTEIN(b1, D1, u[1]);
+    BASIS(1, b1, e1, D1);
 #endif
 #if NDIM > 2
     AXIS(2, xs[2]);
-    vec_t b2[K2];
-    BERNSTEIN(b2, D2, u[2]);
+    BASIS(2, b2, e2, D2);
 #endif
 #if NDIM > 3
     AXIS(3, xs[3]);
-    vec_t b3[K3];
-    BERNSTEIN(b3, D3, u[3]);
+    BASIS(3, b3, e3, D3);
 #endif
 
+#if JAC
+    /* ---- values and first partials together (LEVEL, INNER) ---- */
+    vec_t acc[NDIM + 1][NV];
+#if NDIM == 1
+    UNROLL for (int i0 = 0; i0 < K0; ++i0) INNER(acc, i0, coef[i0 * NV + v], b0, e0);
+#else
+    UNROLL for (int i0 = 0; i0 < K0; ++i0) {
+        vec_t a1[NDIM][NV];
+#if NDIM == 2
+        UNROLL for (int i1 = 0; i1 < K1; ++i1) INNER(a1, i1, coef[(i0 * K1 + i1) * NV + v], b1, e1);
+#else
+        UNROLL for (int i1 = 0; i1 < K1; ++i1) {
+            vec_t a2[NDIM - 1][NV];
+#if NDIM == 3
+            UNROLL for (int i2 = 0; i2 < K2; ++i2)
+                INNER(a2, i2, coef[((i0 * K1 + i1) * K2 + i2) * NV + v], b2, e2);
+#else
+            UNROLL for (int i2 = 0; i2 < K2; ++i2) {
+                vec_t a3[2][NV];
+                UNROLL for (int i3 = 0; i3 < K3; ++i3)
+                    INNER(a3, i3, coef[(((i0 * K1 + i1) * K2 + i2) * K3 + i3) * NV + v], b3, e3);
+                LEVEL(a2, a3, 2, i2, b2, e2);
+            }
+#endif
+            LEVEL(a1, a2, NDIM - 1, i1, b1, e1);
+        }
+#endif
+        LEVEL(acc, a1, NDIM, i0, b0, e0);
+    }
+#endif
+    vec_t acc0[NV];
+    UNROLL for (int v = 0; v < NV; ++v) acc0[v] = acc[0][v];
+    if (outside == OUTSIDE_NAN)
+        UNROLL for (int p = 1; p <= NDIM; ++p)
+            UNROLL for (int v = 0; v < NV; ++v)
+                acc[p][v] = out_m ? (vec_t)(REAL_NAN) : acc[p][v];
+#if DISP
+    /* J = I + dD/dx; under clamp_point the clamped axes of the point itself are constant */
+    UNROLL for (int a = 0; a < NDIM; ++a)
+        acc[1 + a][a] = acc[1 + a][a]
+            + ((clamp_point && outside == OUTSIDE_CLAMP) ? (clm_[a] ? (vec_t)(REAL(0))
+                                                                     : (vec_t)(REAL(1)))
+                                                          : (vec_t)(REAL(1)));
+#endif
+#else
     /* ---- contraction, last axis first (fully unrolled: coefficient offsets are constants; the
      * first term of each sum is a plain product, which saves a broadcast per sum) ---- */
     vec_t acc0[NV];
@@ -332,6 +455,8 @@ kernel void tensor_bernstein_records(const int n, global uchar *restrict rec,
         UNROLL for (int v = 0; v < NV; ++v) ACC(acc0[v], i0, acc1[v], b0[i0]);
 #endif
     }
+
+#endif /* JAC */
 
     if (outside == OUTSIDE_NAN)
         UNROLL for (int v = 0; v < NV; ++v) acc0[v] = out_m ? (vec_t)(REAL_NAN) : acc0[v];
@@ -381,6 +506,24 @@ kernel void tensor_bernstein_records(const int n, global uchar *restrict rec,
 #else
     /* ---- store: the LANES*NV values of the item are contiguous in out ---- */
     global real_t *ob = out + base * NV;
+#if JAC
+    /* and its LANES*NV*NDIM partials in jac, jac[(point * NV + v) * NDIM + a] */
+    global real_t *oj = jac + base * (NV * NDIM);
+    if (full) {
+        UNROLL for (int l = 0; l < LANES; ++l)
+            UNROLL for (int v = 0; v < NV; ++v)
+                UNROLL for (int a = 0; a < NDIM; ++a)
+                    oj[(l * NV + v) * NDIM + a] = LANE(acc[1 + a][v], l);
+    } else {
+        const int m = n - base;
+        real_t j_[NDIM][LANES];
+        for (int v = 0; v < NV; ++v) {
+            for (int a = 0; a < NDIM; ++a) VSTORE(acc[1 + a][v], 0, j_[a]);
+            for (int l = 0; l < m; ++l)
+                for (int a = 0; a < NDIM; ++a) oj[(l * NV + v) * NDIM + a] = j_[a][l];
+        }
+    }
+#endif
     if (full) {
         UNROLL for (int l = 0; l < LANES; ++l)
             UNROLL for (int v = 0; v < NV; ++v) ob[l * NV + v] = LANE(acc0[v], l);
@@ -446,19 +589,44 @@ kernel void tensor_bernstein_records(const int n, global uchar *restrict rec,
             real_t saved = REAL(0);                                                 \
             for (int r = 0; r < j; ++r) {                                           \
                 const real_t tmp = bb[a][r] / (right_[r + 1] + left_[j - r]);       \
+                BSPL_DERIV_KEEP(a, j, BK, r, tmp);                                  \
                 bb[a][r] = saved + right_[r + 1] * tmp;                             \
                 saved = left_[j - r] * tmp;                                         \
             }                                                                       \
             bb[a][j] = saved;                                                       \
         }                                                                           \
+        BSPL_DERIV(a, BK);                                                          \
     }
+
+#if JAC
+/* The derivative from the last step of the same triangle: with tmp_r = N_{i-k+1+r,k-1} /
+ * (t_{i+1+r} - t_{i-k+1+r}) (the quotients of step j = k),
+ * d/dx N_{i-k+r,k} = k (tmp_{r-1} - tmp_r), tmp_{-1} = tmp_k = 0. */
+#define BSPL_DERIV_KEEP(a, j, BK, r, tmp) if ((j) == (BK)) dq_[r] = (tmp)
+#define BSPL_DERIV(a, BK)                                                           \
+    {                                                                               \
+        real_t prev_ = REAL(0);                                                     \
+        for (int r = 0; r < (BK); ++r) {                                            \
+            db[a][r] = (BK) * (prev_ - dq_[r]);                                     \
+            prev_ = dq_[r];                                                         \
+        }                                                                           \
+        db[a][BK] = (BK) * prev_;                                                   \
+    }
+#else
+#define BSPL_DERIV_KEEP(a, j, BK, r, tmp)
+#define BSPL_DERIV(a, BK)
+#endif
 
 #define BKM (BK0 > BK1 ? (BK0 > BK2 ? (BK0 > BK3 ? BK0 : BK3) : (BK2 > BK3 ? BK2 : BK3)) \
                        : (BK1 > BK2 ? (BK1 > BK3 ? BK1 : BK3) : (BK2 > BK3 ? BK2 : BK3)))
 
 #if KIND == 1
 kernel void tensor_bspline(const int n, global const real_t *restrict x,
-                           global real_t *restrict out, global const real_t *restrict coef,
+                           global real_t *restrict out,
+#if JAC
+                           global real_t *restrict jac,
+#endif
+                           global const real_t *restrict coef,
                            global const real_t *restrict knots, global const int *restrict meta,
                            const int extrap)
 {
@@ -467,6 +635,9 @@ kernel void tensor_bspline(const int n, global const real_t *restrict x,
     real_t xp[NDIM];
     for (int a = 0; a < NDIM; ++a) xp[a] = x[p * NDIM + a];
     real_t bb[NDIM][BKM + 1];
+#if JAC
+    real_t db[NDIM][BKM + 1], dq_[BKM + 1];
+#endif
     int start[NDIM], stride[NDIM];
     bool outside = false;
     BSPL_AXIS(0, BK0);
@@ -480,6 +651,45 @@ kernel void tensor_bspline(const int n, global const real_t *restrict x,
     BSPL_AXIS(3, BK3);
 #endif
 
+#if JAC
+    real_t acc[NDIM + 1][NV];
+    UNROLL for (int j0 = 0; j0 <= BK0; ++j0) {
+        const int r0 = start[0] + j0;
+#if NDIM == 1
+        INNER(acc, j0, coef[r0 * NV + v], bb[0], db[0]);
+#else
+        real_t a1[NDIM][NV];
+        UNROLL for (int j1 = 0; j1 <= BK1; ++j1) {
+            const int r1 = r0 * stride[1] + start[1] + j1;
+#if NDIM == 2
+            INNER(a1, j1, coef[r1 * NV + v], bb[1], db[1]);
+#else
+            real_t a2[NDIM - 1][NV];
+            UNROLL for (int j2 = 0; j2 <= BK2; ++j2) {
+                const int r2 = r1 * stride[2] + start[2] + j2;
+#if NDIM == 3
+                INNER(a2, j2, coef[r2 * NV + v], bb[2], db[2]);
+#else
+                real_t a3[2][NV];
+                UNROLL for (int j3 = 0; j3 <= BK3; ++j3) {
+                    const int r3 = r2 * stride[3] + start[3] + j3;
+                    INNER(a3, j3, coef[r3 * NV + v], bb[3], db[3]);
+                }
+                LEVEL(a2, a3, 2, j2, bb[2], db[2]);
+#endif
+            }
+            LEVEL(a1, a2, NDIM - 1, j1, bb[1], db[1]);
+#endif
+        }
+        LEVEL(acc, a1, NDIM, j0, bb[0], db[0]);
+#endif
+    }
+    real_t acc0[NV];
+    for (int v = 0; v < NV; ++v) acc0[v] = acc[0][v];
+    for (int v = 0; v < NV; ++v)
+        for (int a = 0; a < NDIM; ++a)
+            jac[(p * NV + v) * NDIM + a] = outside ? REAL_NAN : acc[1 + a][v];
+#else
     real_t acc0[NV];
     for (int v = 0; v < NV; ++v) acc0[v] = REAL(0);
     for (int j0 = 0; j0 <= BK0; ++j0) {
@@ -516,6 +726,7 @@ kernel void tensor_bspline(const int n, global const real_t *restrict x,
         for (int v = 0; v < NV; ++v) acc0[v] += acc1[v] * bb[0][j0];
 #endif
     }
+#endif /* JAC */
     for (int v = 0; v < NV; ++v) out[p * NV + v] = outside ? REAL_NAN : acc0[v];
 }
 #endif /* KIND == 1 */

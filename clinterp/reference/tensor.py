@@ -34,13 +34,17 @@ from .bspline import bspline_basis
 __all__ = [
     "check_box",
     "check_bspline_args",
+    "check_nu",
     "check_points",
     "outside_mask",
     "raise_if_outside",
     "tensor_bernstein_correct",
+    "tensor_bernstein_correct_jacobian",
     "tensor_bernstein_evaluate",
+    "tensor_bernstein_jacobian",
     "tensor_bernstein_records",
     "tensor_bspline_evaluate",
+    "tensor_bspline_jacobian",
 ]
 
 #: points per block in the reference contraction (bounds the temporaries to a few MiB)
@@ -180,8 +184,29 @@ def _check_coefficients(c: ArrayLike, ndim: int) -> np.ndarray:
     return c
 
 
+def check_nu(nu: Any, ndim: int) -> tuple[int, ...]:
+    """Validate derivative orders ``nu``: None (values) or one int >= 0 per axis."""
+    if nu is None:
+        return (0,) * ndim
+    if isinstance(nu, (int, np.integer)) and not isinstance(nu, bool):
+        raise TypeError(f"nu must be a sequence of {ndim} ints (one order per axis), got {nu!r}")
+    try:
+        items = list(nu)
+    except TypeError:
+        raise TypeError(f"nu must be a sequence of {ndim} ints, got {nu!r}") from None
+    if len(items) != ndim:
+        raise ValueError(f"nu must have one derivative order per axis ({ndim}), got {nu!r}")
+    return tuple(check_int(v, f"nu[{a}]", 0) for a, v in enumerate(items))
+
+
+def _clamped_axes(x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """(m, N) bool: the coordinate is outside [lo, hi] on that axis (compared in float64)."""
+    return (x < lo) | (x > hi)
+
+
 def tensor_bernstein_evaluate(
-    c: ArrayLike, lo: ArrayLike, hi: ArrayLike, x: ArrayLike, outside: str = "extrapolate"
+    c: ArrayLike, lo: ArrayLike, hi: ArrayLike, x: ArrayLike, outside: str = "extrapolate",
+    nu: Any = None,
 ) -> np.ndarray:
     """Evaluate a tensor-product Bernstein polynomial on the box ``[lo, hi]``.
 
@@ -196,6 +221,11 @@ def tensor_bernstein_evaluate(
     outside : {"extrapolate", "clamp", "nan", "raise"}
         Points outside the box: evaluate the polynomial there, clamp ``u`` to ``[0, 1]``, give NaN,
         or raise :class:`~clinterp.errors.OutsideDomainError` before any work.
+    nu : sequence of N int, optional
+        Orders of the partial derivative per axis, ``d^(nu_1 + ... + nu_N) P / dx_1^nu_1 ...``
+        (with respect to ``x``, not ``u``; like :class:`scipy.interpolate.NdBSpline`). Under
+        ``outside="clamp"`` the polynomial is constant along a clamped axis, so a point
+        clamped on an axis with ``nu_a > 0`` gets 0.
 
     Returns
     -------
@@ -207,6 +237,7 @@ def tensor_bernstein_evaluate(
     c = _check_coefficients(c, ndim)
     outside = check_outside(outside)
     x = check_points(x, ndim)
+    nus = check_nu(nu, ndim)
     out_dtype = result_dtype(x, c)
     if outside == "raise":
         raise_if_outside(x.astype(out_dtype, copy=False), lo, hi)
@@ -220,8 +251,14 @@ def tensor_bernstein_evaluate(
         xb = flat[s : s + _BLOCK]
         u = (xb.astype(np.float64) - lo) / (hi - lo)
         if outside == "clamp":
+            clamped = (u < 0) | (u > 1)
             u = np.clip(u, 0.0, 1.0)
-        bases = [bernstein_basis(degrees[a], u[:, a]) for a in range(ndim)]
+        bases = [bernstein_basis(degrees[a], u[:, a], nus[a]) / (hi[a] - lo[a]) ** nus[a]
+                 for a in range(ndim)]
+        if outside == "clamp":
+            for a in range(ndim):
+                if nus[a]:
+                    bases[a][clamped[:, a]] = 0.0
         vals = _contract(c64, bases)
         if outside == "nan":
             vals[outside_mask(xb.astype(out_dtype, copy=False), lo, hi)] = np.nan
@@ -275,6 +312,72 @@ def tensor_bernstein_correct(
     if outside == "clamp" and clamp_point:
         base = np.clip(x64, lo, hi)
     return (base + d).astype(result_dtype(x), copy=False)
+
+
+def tensor_bernstein_jacobian(
+    c: ArrayLike, lo: ArrayLike, hi: ArrayLike, x: ArrayLike, outside: str = "extrapolate",
+) -> tuple[np.ndarray, np.ndarray]:
+    """Values and all first partial derivatives of a tensor Bernstein polynomial.
+
+    Parameters
+    ----------
+    c, lo, hi, x, outside
+        As in :func:`tensor_bernstein_evaluate`.
+
+    Returns
+    -------
+    values : ndarray
+        Shape ``x.shape[:-1] + value_shape``.
+    jacobian : ndarray
+        Shape ``x.shape[:-1] + value_shape + (N,)``: ``[..., a] = dP/dx_a``
+        (:func:`tensor_bernstein_evaluate` with ``nu`` the unit vector ``e_a``).
+    """
+    lo, hi = check_box(lo, hi)
+    ndim = lo.size
+    values = tensor_bernstein_evaluate(c, lo, hi, x, outside)
+    if outside == "raise":
+        outside = "extrapolate"  # checked above
+    parts = [tensor_bernstein_evaluate(c, lo, hi, x, outside, nu=tuple(int(b == a)
+                                                                      for b in range(ndim)))
+             for a in range(ndim)]
+    return values, np.stack(parts, axis=-1)
+
+
+def tensor_bernstein_correct_jacobian(
+    c: ArrayLike, lo: ArrayLike, hi: ArrayLike, x: ArrayLike, outside: str = "extrapolate",
+    clamp_point: bool = False,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The corrected points ``x + D(x)`` and the Jacobian of the correction, ``I + dD/dx``.
+
+    Parameters
+    ----------
+    c, lo, hi, x, outside, clamp_point
+        As in :func:`tensor_bernstein_correct`.
+
+    Returns
+    -------
+    corrected : ndarray
+        As :func:`tensor_bernstein_correct`.
+    jacobian : ndarray
+        Shape ``x.shape + (N,)``, ``[..., i, a] = d corrected_i / dx_a``; in the points'
+        dtype. Under ``outside="clamp"`` the partials of ``D`` along a clamped axis vanish (and
+        with ``clamp_point`` that axis's row of the identity too: the point itself is held).
+    """
+    lo, hi = check_box(lo, hi)
+    corrected = tensor_bernstein_correct(c, lo, hi, x, outside, clamp_point)
+    xx = check_points(x, lo.size)
+    x64 = xx.astype(np.float64)
+    c64 = as_real_array(c, "c", dtype=np.float64)
+    _, jd = tensor_bernstein_jacobian(c64, lo, hi, x64,
+                                      "extrapolate" if outside == "raise" else outside)
+    n = lo.size
+    eye = np.broadcast_to(np.eye(n), jd.shape).copy()
+    if outside == "clamp" and clamp_point:
+        held = _clamped_axes(x64, lo, hi)  # (..., N): d clamp(x)_a / dx_a = 0
+        eye[held[..., None, :] & np.eye(n, dtype=bool)] = 0.0
+    if outside == "nan":
+        eye[outside_mask(x64, lo, hi)] = np.nan
+    return corrected, (eye + jd).astype(result_dtype(xx), copy=False)
 
 
 #: flag values of :func:`tensor_bernstein_records`
@@ -381,6 +484,7 @@ def tensor_bspline_evaluate(
     k: int | tuple[int, ...],
     x: ArrayLike,
     extrapolate: bool = True,
+    nu: Any = None,
 ) -> np.ndarray:
     """Evaluate a tensor-product B-spline (like :class:`scipy.interpolate.NdBSpline`).
 
@@ -397,6 +501,8 @@ def tensor_bspline_evaluate(
     extrapolate : bool
         Outside the base intervals ``[t_a[k_a], t_a[n_a]]``: extend the end pieces (True) or
         give NaN (False).
+    nu : sequence of N int, optional
+        Orders of the partial derivative per axis (as ``NdBSpline(...)(x, nu=)``).
 
     Returns
     -------
@@ -408,6 +514,7 @@ def tensor_bspline_evaluate(
     if not isinstance(extrapolate, (bool, np.bool_)):
         raise TypeError(f"extrapolate must be a bool, got {extrapolate!r}")
     x = check_points(x, ndim)
+    nus = check_nu(nu, ndim)
     out_dtype = result_dtype(x, c)
     vshape = c.shape[ndim:]
     lead = x.shape[:-1]
@@ -417,11 +524,41 @@ def tensor_bspline_evaluate(
     for s in range(0, flat.shape[0], _BLOCK):
         xb = flat[s : s + _BLOCK]
         bases = [
-            bspline_basis(t[a], k[a], xb[:, a], extrapolate=bool(extrapolate))
+            bspline_basis(t[a], k[a], xb[:, a], nu=nus[a], extrapolate=bool(extrapolate))
             for a in range(ndim)
         ]
         out[s : s + _BLOCK] = _contract(c64, bases)
     return out.reshape((*lead, *vshape)).astype(out_dtype, copy=False)
+
+
+def tensor_bspline_jacobian(
+    t: tuple[ArrayLike, ...] | list[ArrayLike],
+    c: ArrayLike,
+    k: int | tuple[int, ...],
+    x: ArrayLike,
+    extrapolate: bool = True,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Values and all first partial derivatives of a tensor-product B-spline.
+
+    Parameters
+    ----------
+    t, c, k, x, extrapolate
+        As in :func:`tensor_bspline_evaluate`.
+
+    Returns
+    -------
+    values : ndarray
+        Shape ``x.shape[:-1] + value_shape``.
+    jacobian : ndarray
+        Shape ``x.shape[:-1] + value_shape + (N,)``: ``[..., a] = dS/dx_a``.
+    """
+    t, c, ks = check_bspline_args(t, c, k)
+    ndim = len(t)
+    values = tensor_bspline_evaluate(t, c, ks, x, extrapolate)
+    parts = [tensor_bspline_evaluate(t, c, ks, x, extrapolate,
+                                     nu=tuple(int(b == a) for b in range(ndim)))
+             for a in range(ndim)]
+    return values, np.stack(parts, axis=-1)
 
 
 def check_bspline_args(
