@@ -205,6 +205,12 @@ def barycentric_coordinates(
     ndarray, shape (..., n+1)
         In ``result_dtype(vertices, points)``.
 
+    Notes
+    -----
+    float32: coordinate ``r`` within ``((n + 3) / 2 + 1) * eps32 * S_r`` of the float64 one,
+    ``S_r = sum_j |W_rj| |q_j|`` (``W`` the inverse of the centred system, ``q = (p - c, 1)``);
+    tests/_tol.py "barycentric_coords".
+
     Examples
     --------
     >>> from clinterp import barycentric_coordinates
@@ -244,6 +250,11 @@ def barycentric_interpolate(
     -------
     ndarray, shape points.shape[:-1] + S
         In ``result_dtype(vertices, values, points)``.
+
+    Notes
+    -----
+    float32: within ``(n + 3) * eps32 * max sum_r S_r |A_r|`` of the float64 interpolation
+    (``S_r`` as in :func:`barycentric_coordinates`); tests/_tol.py "barycentric_interp".
     """
     if check_backend(backend) == "numpy":
         if chunk is not None:

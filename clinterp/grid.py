@@ -478,6 +478,13 @@ class GridInterpolator:
         ------
         OutsideDomainError
             ``outside="raise"`` and some points are outside the grid (before any work).
+
+        Notes
+        -----
+        float32: within ``(5 N + 1) * T**N * eps32 * max|values|`` of the float64 interpolation
+        at the same float32 inputs (``T = max(|t| + |1 - t|)`` over the cell coordinates ``t``:
+        1 inside the grid, larger when extrapolating); derived and tested in ``tests/_tol.py``
+        ("grid_linear").
         """
         rule = check_outside(outside if outside is not None else self.outside)
         be = check_backend(backend if backend is not None else self.backend)

@@ -897,6 +897,15 @@ class TensorBSpline:
         -------
         ndarray
             Shape ``x.shape[:-1] + value_shape``.
+
+        Notes
+        -----
+        float32: within ``GROWTH * eps32 * S`` of the float64 evaluation at the same float32
+        knots, coefficients and points, ``GROWTH = (ksum (4 + 4 rho) + N) / 2 + 1`` (``ksum`` the
+        sum of the degrees, ``rho = 1 + (distance outside the base interval) / (smallest knot
+        span)``, 1 inside), ``S = max|c|`` (times the growth of the bases when extrapolating);
+        tests/_tol.py "tensor_bspline". For a derivative, ``S`` is ``max|c|`` of the derivative
+        spline (:meth:`derivative`).
         """
         backend = check_backend(backend if backend is not None else self.backend)
         device = device if device is not None else self.device

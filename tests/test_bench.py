@@ -515,3 +515,18 @@ def test_file_benchmark_tiny(tmp_path: Path) -> None:
     assert by["npy32"]["memory_pts"] > 0
     text = bench_files.markdown(rows)
     assert "`.laz` ≥ 1.6× single-threaded laspy" in text and "| las |" in text
+
+
+def test_field_benchmark_tiny() -> None:
+    """bench/field.py runs at a tiny size, reports every figure, and its accuracy columns show
+    the float32 correction at the floor (half an ulp) and the former path far above it."""
+    from bench import field as bench_field
+
+    row = bench_field.run(3000, 1, degree=3)
+    for k in ("former_f32", "correct_f32", "jacobian_f32", "correct_f64", "jacobian_f64",
+              "scipy_jacobian_f64"):
+        assert row[f"{k}_pts"] > 0
+    assert max(row["accuracy_new"]["max_ulp"]) <= 1.0
+    assert max(row["accuracy_former"]["max_ulp"][:2]) > 2.0
+    text = bench_field.markdown(row)
+    assert "jacobian f32 ≥ 30 % of correct f32" in text and "the floor" in text

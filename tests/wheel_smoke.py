@@ -48,6 +48,16 @@ fa = model.correct_records(a, 34, sc, np.zeros(3))
 fb = model.correct_records(b, 34, sc, np.zeros(3), backend="numpy")
 assert (a == b).all() and all((u == v).all() for u, v in zip(fa, fb))
 print("DistortionModel.correct_records: opencl == numpy on 1000 records")
+# the displacement kernel in float32 and the Jacobian kernels (tensor Bernstein and B-spline)
+x32 = x3.astype(np.float32)
+np.testing.assert_allclose(model.correct(x32), model.correct(x32, backend="numpy"), rtol=1e-6)
+np.testing.assert_allclose(model.jacobian(x3), model.jacobian(x3, backend="numpy"), rtol=1e-12,
+                           atol=1e-12)
+for name in ("TensorBernstein", "TensorBSpline"):
+    f = cases[name][0]
+    np.testing.assert_allclose(f.jacobian(x3), f.jacobian(x3, backend="numpy"), rtol=1e-12,
+                               atol=1e-12)
+print("correct (float32), jacobian: opencl == numpy")
 out = subprocess.run([sys.executable, "-m", "clinterp", "demo", "--points", "100000"],
                      check=True, capture_output=True, text=True).stdout
 print(out)
