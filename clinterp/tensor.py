@@ -430,21 +430,32 @@ def _bspline_cl(
     if nv == 0 or xf.shape[0] == 0:
         empty = np.empty(shape, dtype=dtype)
         return (empty, np.empty((*shape, ndim), dtype=dtype)) if jac else empty
-    knots = np.concatenate(t).astype(dtype)
+    knot_tables = [np.concatenate(t).astype(dtype)]
+    pairs = False
+    if dtype == np.float32:
+        # knots float32 cannot hold become compensated pairs (kernels/tensor.cl, TBS_PAIRS)
+        from .bspline import _knot_pairs
+
+        split = [_knot_pairs(ta) for ta in t]
+        lo_parts = np.concatenate([sp[1] for sp in split])
+        if lo_parts.any():
+            pairs = True
+            knot_tables = [np.concatenate([sp[0] for sp in split]), lo_parts]
     cf = c.astype(dtype, copy=False).reshape(-1, nv)
     parts, jparts = [], []
     terms = int(np.prod([k + 1 for k in ks])) * (2 if jac else 1)
     for v0, v1 in _value_groups(nv, terms):
         part_stats: dict = {}
         prog = rt.program("tensor", dtype, {"KIND": 1, "NDIM": ndim, "NV": v1 - v0,
-                                            "JAC": int(jac), **degrees})
+                                            "JAC": int(jac), "TBS_PAIRS": int(pairs),
+                                            **degrees})
         outputs: list[tuple[tuple[int, ...], Any]] = [((v1 - v0,), dtype)]
         if jac:
             outputs.append(((v1 - v0, ndim), dtype))
         res = engine.launch(
             rt, prog, "tensor_bspline", n=xf.shape[0], inputs=[xf],
             outputs=outputs,
-            consts=[np.ascontiguousarray(cf[:, v0:v1]).reshape(-1), knots, meta],
+            consts=[np.ascontiguousarray(cf[:, v0:v1]).reshape(-1), *knot_tables, meta],
             scalars=[np.int32(bool(extrapolate))], chunk=chunk, local_size=_LOCAL_SIZE,
             stats=part_stats,
         )

@@ -566,26 +566,52 @@ kernel void tensor_bernstein_records(const int n, global uchar *restrict rec,
 
 /* i in [k, last] with t[i] <= x < t[i+1] (clipped at both ends), then the k+1 basis values
  * N_{i-k..i, k}(x) into bb[a] (BSPLVB; the denominators are >= t[i+1] - t[i] > 0). */
+/* float32 knots that float32 cannot hold (TBS_PAIRS=1, chosen by the host): every knot is the
+ * pair knots[j] + knots_lo[j] (hi = fl32(t), lo = fl32(t - hi), formed in float64), and every
+ * knot difference is compensated, x - t = (x - t_hi) - t_lo, whose sign is exact for the pair
+ * (as in bspline.cl). Otherwise the plain expressions are compiled (float64: bit for bit). */
+#ifndef TBS_PAIRS
+#define TBS_PAIRS 0
+#endif
+#if TBS_PAIRS
+#define KNOTS_LO_PARAM global const real_t *restrict knots_lo,
+#define XMT(j) ((xa_ - t_[j]) - tl_[j])
+#define TMX(j) ((t_[j] - xa_) + tl_[j])
+#define X_LT_T(j) (XMT(j) < REAL(0))
+#define X_GT_T(j) (XMT(j) > REAL(0))
+#define T_LE_X(j) (XMT(j) >= REAL(0))
+#define TL_POINTER(a) global const real_t *tl_ = knots_lo + meta[3 * (a) + 2]
+#else
+#define KNOTS_LO_PARAM
+#define XMT(j) (xa_ - t_[j])
+#define TMX(j) (t_[j] - xa_)
+#define X_LT_T(j) (xa_ < t_[j])
+#define X_GT_T(j) (xa_ > t_[j])
+#define T_LE_X(j) (t_[j] <= xa_)
+#define TL_POINTER(a)
+#endif
+
 #define BSPL_AXIS(a, BK)                                                              \
     {                                                                               \
         const int na_ = meta[3 * (a)], la_ = meta[3 * (a) + 1];                     \
         global const real_t *t_ = knots + meta[3 * (a) + 2];                        \
+        TL_POINTER(a);                                                              \
         const real_t xa_ = xp[a];                                                   \
-        if (!extrap && (xa_ < t_[BK] || xa_ > t_[na_])) outside = true;             \
+        if (!extrap && (X_LT_T(BK) || X_GT_T(na_))) outside = true;                 \
         int lo_ = BK, hi_ = la_;                                                    \
-        if (xa_ < t_[BK + 1]) hi_ = BK;                                             \
-        else if (xa_ >= t_[la_]) lo_ = la_;                                         \
+        if (X_LT_T(BK + 1)) hi_ = BK;                                               \
+        else if (T_LE_X(la_)) lo_ = la_;                                            \
         while (lo_ < hi_) { /* largest i in [lo_, hi_] with t[i] <= x */            \
             const int mid_ = (lo_ + hi_ + 1) / 2;                                   \
-            if (t_[mid_] <= xa_) lo_ = mid_; else hi_ = mid_ - 1;                   \
+            if (T_LE_X(mid_)) lo_ = mid_; else hi_ = mid_ - 1;                      \
         }                                                                           \
         start[a] = lo_ - BK;                                                        \
         stride[a] = na_;                                                            \
         real_t left_[BK + 1], right_[BK + 1];                                       \
         bb[a][0] = REAL(1);                                                         \
         for (int j = 1; j <= BK; ++j) {                                             \
-            left_[j] = xa_ - t_[lo_ + 1 - j];                                       \
-            right_[j] = t_[lo_ + j] - xa_;                                          \
+            left_[j] = XMT(lo_ + 1 - j);                                            \
+            right_[j] = TMX(lo_ + j);                                               \
             real_t saved = REAL(0);                                                 \
             for (int r = 0; r < j; ++r) {                                           \
                 const real_t tmp = bb[a][r] / (right_[r + 1] + left_[j - r]);       \
@@ -627,7 +653,8 @@ kernel void tensor_bspline(const int n, global const real_t *restrict x,
                            global real_t *restrict jac,
 #endif
                            global const real_t *restrict coef,
-                           global const real_t *restrict knots, global const int *restrict meta,
+                           global const real_t *restrict knots, KNOTS_LO_PARAM
+                           global const int *restrict meta,
                            const int extrap)
 {
     const int p = (int)get_global_id(0);

@@ -92,6 +92,16 @@ GROWTH["barycentric_interp"] = lambda n: n + 3.0
 # FMAs per level: sum_a K_a u relative to sum_I |c_I| prod|B| <= S. Sum:
 # sum_a (2 d_a (4.5 + 2R) + 3 d_a + d_a + 1) u = (dsum (13 + 4R) + N) eps/2 (+1 slack).
 GROWTH["tensor_bernstein"] = lambda ndim, dsum, ratio: 0.5 * (dsum * (13 + 4 * ratio) + ndim) + 1
+# Tensor-product B-spline with knots float32 cannot hold (kernels/tensor.cl TBS_PAIRS: knots as
+# pairs hi + lo, as in "bspline_knot_pairs"), against float64 with the float64 knots. As for
+# "tensor_bspline" below, but each x - t is (x - t_hi) - t_lo: two roundings instead of one
+# (relative to |x - t| <= rho den) and the pair's own error u^2 T, T = max|t|; per level
+# (5 + 6 rho) u + 8 u^2 R with R = T / (smallest knot span). Sum over the axes' levels, plus the
+# contraction: (ksum (6 + 6 rho) + N) u + 8 ksum u^2 R = 0.5 (ksum (6 + 6 rho) + N) eps
+# + 2 ksum eps^2 R (+1 slack). Scale: max|c| (times the bases' growth outside).
+GROWTH["tensor_bspline_pairs"] = lambda ndim, ksum, ratio, R: (
+    0.5 * (ksum * (6 + 6 * ratio) + ndim) + 2 * ksum * EPS[np.dtype(np.float32)] * R + 1
+)
 # Tensor-product B-spline (reference.tensor / kernels/tensor.cl), degrees k_a, ksum = sum k_a,
 # exact float32 knots. Scale S = max|c| * max over points of prod_a sum_j |N_{j,k_a}(x_a)|. Per
 # axis, de Boor's BSPLVB triangle, k_a levels; per level left/right = x - t (1 each, relative to

@@ -701,3 +701,50 @@ def test_bspline_kernel_limits():
     with pytest.raises(ValueError, match=r"support 1 to 4 dimensions, got N=5"):
         spl(np.zeros((1, 5)))
     np.testing.assert_allclose(spl(np.full((1, 5), 0.5), backend="numpy"), 1.0)
+
+
+# --------------------------------------------------------------------------------------------
+# float32 knots that float32 cannot hold (knots as compensated pairs, TBS_PAIRS)
+
+
+def _offset_knots(off, h, n, k):
+    return np.r_[[off] * (k + 1), off + h * np.arange(1, n), [off + h * n] * (k + 1)]
+
+
+@pytest.mark.parametrize("kind", ["offset", "clustered"])
+def test_bspline_float32_knots_float32_cannot_hold(backend, kind):
+    """Knots 1e6 + 0.01 j (and a cluster 1 + 1e-7 j) in float32: the kernel takes them as
+    float32 pairs; the former rounding of the knots to float32 misses the bound by far."""
+    k = 3
+    rng = np.random.default_rng(17)
+    if kind == "offset":
+        t0 = _offset_knots(1e6, 0.01, 8, k)
+        x0 = rng.uniform(1e6, 1e6 + 0.08, 400)
+    else:
+        t0 = np.r_[[0.0] * 4, 1.0 + 1e-7 * np.arange(1, 6), [2.0] * 4]
+        x0 = np.r_[rng.uniform(0, 2, 200), 1.0 + 1e-7 * rng.uniform(0, 6, 200)]
+    t = (t0, _offset_knots(-3.0, 0.5, 5, 2))
+    ks = (k, 2)
+    c = _f32(rng.standard_normal((t[0].size - k - 1, t[1].size - 3, 2)))
+    x = np.c_[x0, rng.uniform(-3.0, -0.5, x0.size)].astype(np.float32)
+    want = NdBSpline(t, c, ks)(x.astype(np.float64))
+    got = TensorBSpline(t, c.astype(np.float32), ks, backend=backend)(x)
+    assert got.dtype == np.float32
+    h = min(float(np.diff(tt)[np.diff(tt) > 0].min()) for tt in t)
+    R = max(float(np.abs(tt).max()) for tt in t) / h
+    assert_close(got, want, "tensor_bspline_pairs", np.float32, scale=float(np.abs(c).max()),
+                 ndim=2, ksum=sum(ks), ratio=1.0, R=R)
+    # not vacuous: with the knots rounded to float32 the same evaluation is far off
+    t32 = tuple(tt.astype(np.float32).astype(np.float64) for tt in t)
+    if kind == "offset" or len(np.unique(t32[0])) < len(np.unique(t[0])):
+        with np.errstate(all="ignore"):
+            naive = NdBSpline(t32, c, ks)(x.astype(np.float64))
+        with pytest.raises(AssertionError):
+            assert_close(naive, want, "tensor_bspline_pairs", np.float32,
+                         scale=float(np.abs(c).max()), ndim=2, ksum=sum(ks), ratio=1.0, R=R)
+    # the Jacobian kernel takes the same pairs
+    jac = TensorBSpline(t, c.astype(np.float32), ks, backend=backend).jacobian(x)
+    want_j = NdBSpline(t, c, ks)(x.astype(np.float64), nu=(0, 1))
+    assert_close(jac[..., 1], want_j, "tensor_bspline_pairs", np.float32,
+                 scale=float(np.abs(c).max()) * 2 * 2 / 0.5, ndim=2, ksum=sum(ks), ratio=1.0,
+                 R=R)
