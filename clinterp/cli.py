@@ -5,7 +5,7 @@
     clinterp fit MEASURED TRUTH -o MODEL [--degree 5] [--basis bernstein|bspline] [--margin M]
                  [--folds 5] [--plot FILE.png]
     clinterp correct -m MODEL INPUT [OUTPUT] [--chunk N] [--device D] [--outside MODE]
-                 [--in-place] [--new-offset] [--serial]
+                 [--in-place] [--new-offset] [--keep-normals] [--serial]
     clinterp correct -m MODEL INPUT... -O DIR [-j N] [...]
     clinterp devices
     clinterp demo [--points 10000000] [--degree 5] [--device D]
@@ -366,19 +366,27 @@ def _cmd_correct(args: argparse.Namespace) -> int:
     model = load_model(args.model)
     options = dict(chunk=args.chunk, outside=args.outside, device=device,
                    in_place=args.in_place, new_offset=args.new_offset,
-                   pipeline=not args.serial)
+                   pipeline=not args.serial, normals=not args.keep_normals)
     if many:
         return _correct_many(args, model, files, options)
     with open_cloud(src, name="input") as reader:
         dtype = reader.dtype
+        has_normals = reader.normals_dtype is not None
     # build the kernel before the clock starts, so the throughput is the steady state
     centre = (model.box[0] + model.box[1]) / 2
     model.correct(centre[None, :].astype(dtype), device=device)
+    if has_normals and not args.keep_normals:
+        model.correct_normals(centre[None, :].astype(dtype), np.ones((1, 3), dtype),
+                              device=device)
     res = correct_file(model, src, output, **options)
     n = res.n_points
     pct = 100.0 * res.n_outside / n if n else 0.0
     print(f"corrected {n:,} points: {src} -> {output}")
     print(f"outside the model's box: {res.n_outside:,} ({pct:.2f} %), outside={args.outside}")
+    if res.n_normals:
+        print(f"normals (nx ny nz) transformed by J^-T: {res.n_normals:,}")
+    elif has_normals and args.keep_normals:
+        print("normals (nx ny nz) copied unchanged (--keep-normals)")
     if res.offsets_changed:
         print("the corrected coordinates did not fit the input's offset: the output has a new "
               "one (--new-offset)")
@@ -403,7 +411,9 @@ def _correct_many(args: argparse.Namespace, model: Any, files: list[str],
         if o.ok:
             r = o.result
             print(f"ok      {o.input} -> {o.output}: {r.n_points:,} points, "
-                  f"{r.n_outside:,} outside, {r.seconds:.2f} s "
+                  f"{r.n_outside:,} outside, "
+                  + (f"{r.n_normals:,} normals, " if r.n_normals else "")
+                  + f"{r.seconds:.2f} s "
                   f"({r.points_per_second / 1e6:.3g} Mpoints/s)", flush=True)
         else:
             print(f"FAILED  {o.input}: {o.error}", flush=True)
@@ -623,6 +633,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--new-offset", action="store_true",
                    help="LAS/LAZ: when corrected coordinates do not fit the file's int32 "
                    "scale/offset, give the output a new offset instead of failing")
+    p.add_argument("--keep-normals", action="store_true",
+                   help="normals nx/ny/nz in PLY input are transformed by the inverse "
+                   "transpose of the correction's Jacobian unless this is given (then they are "
+                   "copied unchanged)")
     p.add_argument("--serial", action="store_true",
                    help="read, correct and write one after the other (no pipeline threads; "
                    "the same output)")

@@ -6,8 +6,9 @@ Formats (chosen by the file's extension, case-insensitive), one module each:
 ``.npy``           :mod:`clinterp.io.npy`: ``(N, 3)`` float32 or float64, through memory maps
 ``.csv`` ``.txt``  :mod:`clinterp.io.text`: one point per line, header and delimiter detected,
 ``.xyz``           extra columns kept verbatim
-``.ply``           :mod:`clinterp.io.ply`: binary or ascii; every other property and element
-                   kept byte for byte
+``.ply``           :mod:`clinterp.io.ply`: binary or ascii; float vertex normals ``nx ny nz``
+                   transformed with the points (``normals=`` of :func:`correct_file`), every
+                   other property and element kept byte for byte
 ``.las`` ``.laz``  :mod:`clinterp.io.las`: the output equals the input but for the X/Y/Z fields,
 ``.copc.laz``      the bounds and (LAZ) the compressed stream; COPC is read, not written
 =================  ==========================================================================

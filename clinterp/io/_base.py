@@ -115,6 +115,9 @@ class Chunk:
         The format's own records of these points (kept for writing them back).
     lines : ndarray of int or None
         For text formats, the 1-based line number of each point.
+    normals : ndarray, shape (m, 3), or None
+        The points' stored normals (dtype :attr:`CloudReader.normals_dtype`) once
+        :meth:`decoded_normals` has run; None before, and for files without normals.
     """
 
     start: int
@@ -124,6 +127,10 @@ class Chunk:
     #: computes ``xyz`` from ``raw`` when the reader left that to the consumer (the pipeline
     #: does it in the correcting thread; see :meth:`CloudReader.raw_chunks`)
     decode: Any = None
+    normals: Any = None
+    #: computes ``normals`` from ``raw`` (set by readers of files with normals; only called
+    #: when the normals are wanted, so that copying them costs nothing)
+    decode_normals: Any = None
 
     def decoded(self) -> Chunk:
         """This chunk with ``xyz`` computed."""
@@ -131,6 +138,14 @@ class Chunk:
             self.xyz = self.decode()
             self.decode = None
         return self
+
+    def decoded_normals(self) -> np.ndarray | None:
+        """The chunk's normals, ``(m, 3)`` (decoded on the first call), or None when the file
+        has none."""
+        if self.normals is None and self.decode_normals is not None:
+            self.normals = self.decode_normals()
+            self.decode_normals = None
+        return self.normals
 
     def where(self, i: int) -> str:
         """Human description of the chunk's ``i``-th point (``row 12`` / ``row 12, line 14``)."""
@@ -151,6 +166,10 @@ class CloudReader:
         ``"npy"``, ``"text"``, ``"ply"`` or ``"las"``.
     dtype : numpy.dtype
         dtype of the coordinates handed out (float32 or float64).
+    normals_dtype : numpy.dtype or None
+        dtype of the surface normals the file stores per point (PLY ``nx ny nz`` float
+        properties: float32 when all three are float32, else float64), handed out by
+        :meth:`Chunk.decoded_normals`; None when it stores none.
     """
 
     format = ""
@@ -160,6 +179,7 @@ class CloudReader:
     def __init__(self, path: Path) -> None:
         self.path = path
         self.dtype = np.dtype(np.float64)
+        self.normals_dtype: np.dtype | None = None
 
     @property
     def n(self) -> int:
@@ -199,17 +219,25 @@ class Writer:
 
     ``companions`` lists ``(temporary, final)`` paths of files that belong with the output (an
     external waveform ``.wdp``); the pipeline renames them with the output.
+
+    A writer with ``writes_normals`` (the PLY pass-through writer of a file with normals) also
+    takes corrected normals; given none, it keeps the stored ones.
     """
 
     companions: list[tuple[Path, Path]]
+    #: :meth:`write` accepts ``normals`` (it writes them into the file's normal fields)
+    writes_normals: bool = False
 
-    def write(self, chunk: Chunk, xyz: np.ndarray) -> None:
-        """Write the corrected coordinates of ``chunk`` (the next in file order)."""
-        self.write_encoded(self.encode(chunk, xyz))
+    def write(self, chunk: Chunk, xyz: np.ndarray, normals: np.ndarray | None = None) -> None:
+        """Write the corrected coordinates (and, where the writer stores them, the corrected
+        normals) of ``chunk`` (the next in file order)."""
+        self.write_encoded(self.encode(chunk, xyz, normals))
 
-    def encode(self, chunk: Chunk, xyz: np.ndarray) -> Any:
+    def encode(self, chunk: Chunk, xyz: np.ndarray, normals: np.ndarray | None = None) -> Any:
         """The CPU part of :meth:`write` (conversion to the stored form), run in the correcting
         thread; its result goes to :meth:`write_encoded` (in the writer thread)."""
+        if normals is not None:
+            raise ValueError(f"{type(self).__name__} does not store normals")
         return (chunk, xyz)
 
     def write_encoded(self, item: Any) -> None:

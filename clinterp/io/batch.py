@@ -86,7 +86,8 @@ def correct_one(model_bytes: bytes, input: str | os.PathLike, output: str | os.P
         As in :func:`~clinterp.io.correct_file`.
     options : dict, optional
         Keyword arguments of :func:`~clinterp.io.correct_file` (``chunk``, ``outside``,
-        ``device``, ``backend``, ``parallel``, ``new_offset``, ``in_place``).
+        ``device``, ``backend``, ``parallel``, ``new_offset``, ``in_place``, ``pipeline``,
+        ``normals``).
 
     Returns
     -------
@@ -217,7 +218,8 @@ def correct_files(
         Where the workers' PoCL cache slots live (see :func:`pocl_cache_slot`).
     **options
         Passed to :func:`~clinterp.io.correct_file` (``chunk``, ``outside``, ``device``,
-        ``backend``, ``parallel``, ``new_offset``, ``in_place``, ``pipeline``).
+        ``backend``, ``parallel``, ``new_offset``, ``in_place``, ``pipeline``, ``normals``:
+        ``False`` copies PLY normals unchanged instead of transforming them).
 
     Returns
     -------

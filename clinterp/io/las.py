@@ -511,7 +511,9 @@ class LasPassWriter(Writer):
                     with open(wdp, "rb") as fi, open_output(tmp) as fo:
                         copy_range(fi, fo, 0, None)
 
-    def encode(self, chunk: Chunk, xyz: np.ndarray) -> LasRaw:
+    def encode(self, chunk: Chunk, xyz: np.ndarray, normals: np.ndarray | None = None) -> LasRaw:
+        if normals is not None:
+            super().encode(chunk, xyz, normals)  # raises: LAS has no normal fields
         raw: LasRaw = chunk.raw
         lo, hi = _encode(xyz, _xyz_view(raw.records, self.src.record_length), self.scales,
                          self.offsets, self.target)

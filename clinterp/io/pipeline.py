@@ -8,6 +8,14 @@ GIL (the kernel, numpy's loops, lazrs, ``read``/``write``), so they overlap on s
 The serial path (``pipeline=False``) runs the same three steps one after the other in the
 calling thread; both give the same bytes.
 
+Normals: a PLY file whose vertices have float ``nx ny nz`` (``reader.normals_dtype``), written
+to PLY (the pass-through writer, ``writer.writes_normals``), has its normals decoded from each
+chunk's records in the calling thread (:meth:`~clinterp.io.Chunk.decoded_normals`), carried
+through the model's ``correct_normals`` (the corrected points and the normals from one kernel
+pass, ``n' = normalize(J^-T n)``) and handed to the writer with the corrected points, which
+patches both into the chunk's records. With ``normals=False``, or an output of another format,
+the normals are never decoded (copied as stored, or dropped with every other property).
+
 Memory bound
 ------------
 At most five chunks are alive at once (one being read, one queued, one being corrected, one
@@ -17,8 +25,10 @@ coordinates (24 bytes float64), the corrected coordinates (24) and the writer's 
 (about 48). With ``chunk`` points per chunk the streaming state is therefore about
 ``5 * 130 * chunk`` bytes, 650 MiB for the default ``chunk = 2**20``, independent of the file's
 size; on top of it come the interpreter, numpy, pyopencl and the OpenCL runtime (about
-90-130 MiB with PoCL). LAZ adds the compressed bytes of the chunks in flight. Measured peaks are
-in ``bench/RESULTS.md`` and the slow tests.
+90-130 MiB with PoCL). LAZ adds the compressed bytes of the chunks in flight. Transforming PLY
+normals adds up to 48 bytes per point to a chunk once it is decoded (its normals and the
+corrected ones, float64) and, while it is corrected, the Jacobians (72). Measured peaks are in
+``bench/RESULTS.md`` and the slow tests.
 
 Output goes to a temporary file next to the target (``.NAME.XXXX.partEXT``), renamed over it at
 the end; a failure or an interrupt (``KeyboardInterrupt``; the command turns SIGTERM into one)
@@ -237,7 +247,7 @@ class CorrectionResult:
     seconds : float
         Wall time of the whole run (opening, reading, correcting, writing, renaming).
     correct_seconds : float
-        Time spent in the model's ``correct`` calls.
+        Time spent in the model's ``correct`` calls (``correct_normals`` for normals).
     input_format, output_format : str
         Format families.
     chunks : int
@@ -249,6 +259,9 @@ class CorrectionResult:
     offsets_changed : bool
         A LAS/LAZ output got a new coordinate offset (``new_offset=True`` and the corrected
         points did not fit the input's).
+    n_normals : int
+        Normals transformed through the correction (PLY ``nx ny nz``); 0 when the input has
+        none, with ``normals=False``, or when the output format does not keep them.
     """
 
     n_points: int
@@ -263,6 +276,7 @@ class CorrectionResult:
     bytes_in: int = 0
     bytes_out: int = 0
     offsets_changed: bool = False
+    n_normals: int = 0
 
     @property
     def points_per_second(self) -> float:
@@ -358,8 +372,9 @@ class _WriterThread:
             self.error = exc
             self.stop.set()
 
-    def write(self, chunk: Chunk, xyz: np.ndarray) -> None:
-        self.put(self.writer.encode(chunk, xyz))  # CPU work here, the I/O in the thread
+    def write(self, chunk: Chunk, xyz: np.ndarray, normals: np.ndarray | None = None) -> None:
+        # CPU work here, the I/O in the thread
+        self.put(self.writer.encode(chunk, xyz, normals))
 
     def put(self, item: Any) -> None:
         """Queue an encoded chunk for ``writer.write_encoded``."""
@@ -384,8 +399,8 @@ class _SerialWriter:
     def __init__(self, writer: Writer) -> None:
         self.writer = writer
 
-    def write(self, chunk: Chunk, xyz: np.ndarray) -> None:
-        self.writer.write(chunk, xyz)
+    def write(self, chunk: Chunk, xyz: np.ndarray, normals: np.ndarray | None = None) -> None:
+        self.writer.write(chunk, xyz, normals)
 
     def put(self, item: Any) -> None:
         self.writer.write_encoded(item)
@@ -397,9 +412,11 @@ class _SerialWriter:
 # ---------------------------------------------------------------------------- correct_file
 
 
-def _check_args(model: Any, chunk: Any, outside: str, progress: Any) -> None:
+def _check_args(model: Any, chunk: Any, outside: str, progress: Any, normals: Any) -> None:
     if not callable(getattr(model, "correct", None)):
         raise TypeError(f"model must have a correct() method, got {type(model).__name__}")
+    if not isinstance(normals, (bool, np.bool_)):
+        raise TypeError(f"normals must be a bool, got {normals!r}")
     if isinstance(chunk, bool) or not isinstance(chunk, (int, np.integer)):
         raise TypeError(f"chunk must be an int, got {type(chunk).__name__}")
     if chunk < 1:
@@ -423,13 +440,16 @@ def correct_file(
     pipeline: bool = True,
     parallel: bool = True,
     new_offset: bool = False,
+    normals: bool = True,
 ) -> CorrectionResult:
     """Correct every point of a file with a distortion model, streaming in chunks.
 
     Parameters
     ----------
     model : DistortionModel
-        Anything with ``correct(points, *, outside, return_outside, backend, device)``.
+        Anything with ``correct(points, *, outside, return_outside, backend, device)`` (and, for
+        an input with normals, ``correct_normals(points, normals, *, outside, return_points,
+        backend, device)``).
     input : str or os.PathLike
         Source file (any supported format; ``.copc.laz`` reads as LAZ).
     output : str or os.PathLike
@@ -461,6 +481,15 @@ def correct_file(
         LAS/LAZ output: when the corrected coordinates do not fit the file's 32-bit integers at
         its scale and offset, give the output a new offset (the centre of the corrected points,
         found by one more pass over the file) instead of failing.
+    normals : bool
+        PLY input whose vertex element has float properties ``nx ny nz``, written to PLY:
+        transform the normals through the correction, ``n' = normalize(J^-T n)`` with ``J``
+        the Jacobian of the correction at the point (:meth:`DistortionModel.correct_normals
+        <clinterp.DistortionModel.correct_normals>`; the corrected points and ``J`` from one
+        kernel pass, the points the same as with ``correct``), written in the normals' stored
+        types. Zero normals stay zero; under ``outside="nan"`` the normals of points outside
+        the box become NaN too. ``False`` copies the normals unchanged, byte for byte (like
+        every other property). Files without normals, and other formats, are unaffected.
 
     Returns
     -------
@@ -474,7 +503,7 @@ def correct_file(
         :class:`~clinterp.io.CoordinateOverflowError` when corrected coordinates do not fit an
         integer output (and ``new_offset`` is off or cannot help).
     """
-    _check_args(model, chunk, outside, progress)
+    _check_args(model, chunk, outside, progress, normals)
     src_fmt = file_format(input, "input")
     out, out_fmt = check_output(output, "output")
     src = check_readable(input, "input")
@@ -492,14 +521,14 @@ def correct_file(
     options: dict[str, Any] = {"parallel": bool(parallel)}
     try:
         res = _run(model, src, src_fmt, out, out_fmt, same, chunk, outside, device, backend,
-                   progress, pipeline, options)
+                   progress, pipeline, options, bool(normals))
     except CoordinateOverflowError:
         if not (new_offset and out_fmt == "las"):
             raise
         lo, hi = _corrected_bounds(model, src, src_fmt, chunk, outside, device, backend)
         options["offsets"] = choose_offsets(lo, hi, _output_scales(src, src_fmt), out)
         res = _run(model, src, src_fmt, out, out_fmt, same, chunk, outside, device, backend,
-                   progress, pipeline, options)
+                   progress, pipeline, options, bool(normals))
         res.offsets_changed = True
     res.seconds = time.perf_counter() - t0
     return res
@@ -530,7 +559,7 @@ def _corrected_bounds(model: Any, src: Path, src_fmt: str, chunk: int, outside: 
 
 def _run(model: Any, src: Path, src_fmt: str, out: Path, out_fmt: str, same: bool, chunk: int,
          outside: str, device: Any, backend: str, progress: Any, pipeline: bool,
-         options: dict[str, Any]) -> CorrectionResult:
+         options: dict[str, Any], normals: bool = True) -> CorrectionResult:
     reader = _READERS[src_fmt](src)
     if src_fmt != "text" and reader.n == 0:  # text files with no points fail when opened
         reader.close()
@@ -540,7 +569,7 @@ def _run(model: Any, src: Path, src_fmt: str, out: Path, out_fmt: str, same: boo
     bar = None
     stop = threading.Event()
     stages: list[Any] = []
-    n_done = n_out = n_chunks = 0
+    n_done = n_out = n_chunks = n_normals = 0
     t_corr = 0.0
     try:
         atom.create()
@@ -559,6 +588,16 @@ def _run(model: Any, src: Path, src_fmt: str, out: Path, out_fmt: str, same: boo
             bar = tqdm(total=total, unit="pt", unit_scale=True, desc=src.name, file=sys.stderr)
         fused_ok = getattr(writer, "fused", None)
         fused = bool(fused_ok is not None and fused_ok(model, outside))
+        with_normals = (normals and not fused and reader.normals_dtype is not None
+                        and writer.writes_normals)
+        box = None
+        if with_normals:
+            if not callable(getattr(model, "correct_normals", None)):
+                raise TypeError(
+                    f"{src} has normals (nx, ny, nz) but the model ({type(model).__name__}) "
+                    "has no correct_normals() method; pass normals=False (--keep-normals) to "
+                    "copy them unchanged")
+            box = getattr(model, "box", None)
         chunks: Iterator[Chunk]
         if fused and getattr(writer, "mapped", False):
             chunks = writer.mapped_chunks(int(chunk))  # type: ignore[attr-defined]
@@ -582,11 +621,20 @@ def _run(model: Any, src: Path, src_fmt: str, out: Path, out_fmt: str, same: boo
                 else:
                     c.decoded()
                     _check_chunk_finite(reader, c, (x.decoded() for x in chunks))
-                    t1 = time.perf_counter()
-                    corrected, k = model.correct(
-                        c.xyz, outside=outside, return_outside=True, backend=backend,
-                        device=device
-                    )
+                    if with_normals:
+                        nrm = c.decoded_normals()
+                        t1 = time.perf_counter()
+                        corrected, new_normals = model.correct_normals(
+                            c.xyz, nrm, outside=outside, return_points=True, backend=backend,
+                            device=device
+                        )
+                        k = _count_outside(c.xyz, box)
+                    else:
+                        t1 = time.perf_counter()
+                        corrected, k = model.correct(
+                            c.xyz, outside=outside, return_outside=True, backend=backend,
+                            device=device
+                        )
             except OutsideDomainError as exc:
                 raise OutsideDomainError(
                     f"{src}: {exc.count} point(s) of the chunk starting at row {c.start} lie "
@@ -600,6 +648,11 @@ def _run(model: Any, src: Path, src_fmt: str, out: Path, out_fmt: str, same: boo
                 m = c.raw.records.size // reader.layout.record_length  # type: ignore
                 sink.put(encoded)
                 del c, encoded
+            elif with_normals:
+                m = len(c.xyz)
+                sink.write(c, np.asarray(corrected), np.asarray(new_normals))
+                n_normals += m
+                del c, corrected, new_normals, nrm
             else:
                 m = len(c.xyz)
                 sink.write(c, np.asarray(corrected))
@@ -641,7 +694,19 @@ def _run(model: Any, src: Path, src_fmt: str, out: Path, out_fmt: str, same: boo
         output=out,
         bytes_in=src.stat().st_size,
         bytes_out=out.stat().st_size,
+        n_normals=n_normals,
     )
+
+
+def _count_outside(xyz: np.ndarray, box: Any) -> int:
+    """Points of ``xyz`` outside the model's closed box, compared in the points' dtype (as the
+    kernels count them for ``correct(return_outside=True)``)."""
+    if box is None:
+        return 0
+    from ..reference.tensor import outside_mask
+
+    lo, hi = (np.asarray(b, dtype=np.float64) for b in box)
+    return int(np.count_nonzero(outside_mask(np.asarray(xyz), lo, hi)))
 
 
 def _join(stages: list[Any]) -> None:

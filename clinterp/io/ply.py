@@ -3,11 +3,19 @@
 The header is parsed with plyfile. Binary vertex records are read with :class:`numpy.memmap` at
 their offset, one window per chunk; every other property and element is copied byte for byte
 (ascii: token for token). Coordinates stored as float32 are corrected in float32.
+
+Vertex normals: when the vertex element has float (``float``/``double``) properties ``nx ny nz``,
+:attr:`PlyReader.normals_dtype` is set and each chunk can decode them
+(:meth:`~clinterp.io.Chunk.decoded_normals`); the pass-through writer then writes the corrected
+normals it is given into those same fields (their stored types; ascii: reformatted like the
+coordinates) and keeps their bytes when it is given none. Normals of another type (integers) are
+never decoded: they are copied like any other property.
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterator
+from functools import partial
 from itertools import islice
 from pathlib import Path
 from typing import Any
@@ -27,7 +35,10 @@ from ._base import (
 )
 from .text import float_formatter
 
-__all__ = ["PlyPassWriter", "PlyReader", "PlyWriter"]
+__all__ = ["NORMAL_NAMES", "PlyPassWriter", "PlyReader", "PlyWriter"]
+
+#: the vertex properties holding a normal
+NORMAL_NAMES = ("nx", "ny", "nz")
 
 
 def _ply_header(path: Path) -> tuple[Any, int, bytes]:
@@ -89,6 +100,13 @@ class PlyReader(CloudReader):
         bo = self.byte_order if self.byte_order in ("<", ">") else "="
         self.record = vert.dtype(bo)
         self.dtype = float_dtype(*(self.record[c] for c in "xyz"))
+        #: record columns of nx, ny, nz (float properties only), else None
+        self.normal_cols: list[int] | None = None
+        if all(c in props for c in NORMAL_NAMES) and all(
+            self.record[c].kind == "f" for c in NORMAL_NAMES
+        ):
+            self.normal_cols = [props.index(c) for c in NORMAL_NAMES]
+            self.normals_dtype = float_dtype(*(self.record[c] for c in NORMAL_NAMES))
         if not self.text:
             before = 0
             for e in self.elements[: self._vi]:
@@ -135,7 +153,8 @@ class PlyReader(CloudReader):
                 xyz = np.empty((m, 3), dtype=self.dtype)
                 for j, c in enumerate("xyz"):
                     xyz[:, j] = rec[c]
-                yield Chunk(start, xyz, rec)
+                normals = None if self.normal_cols is None else partial(self._rec_normals, rec)
+                yield Chunk(start, xyz, rec, decode_normals=normals)
             return
         skip = sum(e.count for e in self.elements[: self._vi])
         lines = self._ascii_lines()
@@ -164,8 +183,37 @@ class PlyReader(CloudReader):
                 xyz = np.array([[r[c] for c in self.cols] for r in rows], dtype=np.float64)
             except ValueError:
                 raise ValueError(f"{self.path}: non-numeric vertex coordinate") from None
-            yield Chunk(start, xyz.astype(self.dtype, copy=False), rows, np.asarray(linenos))
+            lines_at = np.asarray(linenos)
+            normals = (None if self.normal_cols is None
+                       else partial(self._ascii_normals, rows, lines_at))
+            yield Chunk(start, xyz.astype(self.dtype, copy=False), rows, lines_at,
+                        decode_normals=normals)
             start += m
+
+    def _rec_normals(self, rec: np.ndarray) -> np.ndarray:
+        assert self.normals_dtype is not None
+        out = np.empty((len(rec), 3), dtype=self.normals_dtype)
+        for j, c in enumerate(NORMAL_NAMES):
+            out[:, j] = rec[c]
+        return out
+
+    def _ascii_normals(self, rows: list[list[bytes]], lines: np.ndarray) -> np.ndarray:
+        assert self.normal_cols is not None and self.normals_dtype is not None
+        cols = self.normal_cols
+        try:
+            nrm = np.array([[r[c] for c in cols] for r in rows], dtype=np.float64)
+        except ValueError:
+            bad = 0
+            for i, r in enumerate(rows):
+                try:
+                    [float(r[c]) for c in cols]
+                except ValueError:
+                    bad = i
+                    break
+            raise ValueError(
+                f"{self.path}: non-numeric vertex normal on line {int(lines[bad])}"
+            ) from None
+        return nrm.astype(self.normals_dtype, copy=False)
 
     def passthrough_writer(self, path: Path, target: Path, **options: Any) -> Writer:
         return PlyPassWriter(self, path)
@@ -174,7 +222,10 @@ class PlyReader(CloudReader):
 
 
 class PlyPassWriter(Writer):
+    """Rewrites the source file with new ``x y z`` (and, when given, ``nx ny nz``) values."""
+
     def __init__(self, src: PlyReader, path: Path) -> None:
+        self.writes_normals = src.normal_cols is not None
         self.companions = []
         self.src = src
         self.f = open_output(path)
@@ -191,21 +242,42 @@ class PlyPassWriter(Writer):
             else:
                 copy_range(fin, self.f, 0, src._vertex_offset)
 
-    def write_encoded(self, item: tuple[Chunk, np.ndarray]) -> None:
-        chunk, xyz = item
-        if self.src.text:
-            fmt = float_formatter(self.src.dtype)
+    def encode(self, chunk: Chunk, xyz: np.ndarray,
+               normals: np.ndarray | None = None) -> tuple[Chunk, np.ndarray, np.ndarray | None]:
+        if normals is not None and not self.writes_normals:
+            super().encode(chunk, xyz, normals)  # raises
+        return (chunk, xyz, normals)
+
+    def write_encoded(self, item: tuple[Chunk, np.ndarray, np.ndarray | None]) -> None:
+        chunk, xyz, normals = item
+        src = self.src
+        if src.text:
+            fmt = float_formatter(src.dtype)
             out = []
-            a, b, c = self.src.cols
-            for fields, row in zip(chunk.raw, np.asarray(xyz).tolist()):
-                fields = list(fields)
-                fields[a], fields[b], fields[c] = (fmt(v).encode() for v in row)
-                out.append(b" ".join(fields) + b"\n")
+            a, b, c = src.cols
+            rows = np.asarray(xyz).tolist()
+            if normals is None:
+                for fields, row in zip(chunk.raw, rows):
+                    fields = list(fields)
+                    fields[a], fields[b], fields[c] = (fmt(v).encode() for v in row)
+                    out.append(b" ".join(fields) + b"\n")
+            else:
+                assert src.normal_cols is not None and src.normals_dtype is not None
+                nfmt = float_formatter(src.normals_dtype)
+                na, nb, nc = src.normal_cols
+                for fields, row, nrow in zip(chunk.raw, rows, np.asarray(normals).tolist()):
+                    fields = list(fields)
+                    fields[a], fields[b], fields[c] = (fmt(v).encode() for v in row)
+                    fields[na], fields[nb], fields[nc] = (nfmt(v).encode() for v in nrow)
+                    out.append(b" ".join(fields) + b"\n")
             self.f.write(b"".join(out))
             return
         rec = chunk.raw
         for j, name in enumerate("xyz"):
             rec[name] = to_field(xyz[:, j], rec.dtype[name], "coordinates")
+        if normals is not None:
+            for j, name in enumerate(NORMAL_NAMES):
+                rec[name] = normals[:, j].astype(rec.dtype[name])
         self.f.write(rec.tobytes())
 
     def close(self) -> None:
