@@ -504,6 +504,21 @@ def _zero_clamped(vals: np.ndarray, x: np.ndarray, lo: np.ndarray, hi: np.ndarra
     return vals
 
 
+def _drop_null_basis(t: np.ndarray, c: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """Remove the basis functions with an empty support (``t[i] == t[i + k + 1]``: a derivative
+    of a spline with a knot of multiplicity ``k + 1`` has one of multiplicity ``k' + 2``), with
+    one copy of that knot: the same spline, on knots every evaluator accepts."""
+    while True:
+        if t.size <= k + 1:
+            return t, c
+        empty = np.flatnonzero(t[k + 1 :] == t[: -(k + 1)])
+        if empty.size == 0:
+            return t, c
+        i = int(empty[0])
+        t = np.delete(t, i)
+        c = np.delete(c, i, axis=0)
+
+
 class TensorBernstein:
     """Tensor-product Bernstein polynomial on a box.
 
@@ -820,6 +835,7 @@ class TensorBSpline:
                 continue
             moved = np.moveaxis(c, a, 0)
             ta, ca, ka = bspline_derivative_coefficients(t[a], moved, k[a], m)
+            ta, ca = _drop_null_basis(ta, ca, ka)
             c = np.moveaxis(ca, 0, a)
             t[a], k[a] = ta, ka
         return TensorBSpline(tuple(t), c.astype(self.c.dtype), tuple(k),

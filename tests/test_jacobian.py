@@ -463,3 +463,51 @@ def test_correct_poses_argument_errors():
         model.correct_poses(pos, np.zeros((4, 3)))
     with pytest.raises(ValueError, match=r"orthonormal|rotation"):
         model.correct_poses(pos, np.ones((4, 3, 3)))
+
+
+def _cdb(t, j, k, x, nu):
+    """Cox-de Boor in exact Fractions: N_{j,k}(x) or its nu-th derivative (by the derivative
+    recursion N' = k (N_{j,k-1} / (t_{j+k} - t_j) - N_{j+1,k-1} / (t_{j+k+1} - t_{j+1})))."""
+    if nu > 0:
+        if k == 0:
+            return Fraction(0)
+        a = t[j + k] - t[j]
+        b = t[j + k + 1] - t[j + 1]
+        left = _cdb(t, j, k - 1, x, nu - 1) / a if a else Fraction(0)
+        right = _cdb(t, j + 1, k - 1, x, nu - 1) / b if b else Fraction(0)
+        return k * (left - right)
+    if k == 0:
+        last = j + 1 == max(i for i in range(len(t) - 1) if t[i] < t[i + 1]) + 1
+        inside = t[j] <= x < t[j + 1] or (last and x == t[j + 1])
+        return Fraction(1 if inside else 0)
+    out = Fraction(0)
+    if t[j + k] != t[j]:
+        out += (x - t[j]) / (t[j + k] - t[j]) * _cdb(t, j, k - 1, x, 0)
+    if t[j + k + 1] != t[j + 1]:
+        out += (t[j + k + 1] - x) / (t[j + k + 1] - t[j + 1]) * _cdb(t, j + 1, k - 1, x, 0)
+    return out
+
+
+def test_bspline_nu_and_jacobian_exact_rationals(backend):
+    """Dyadic knots (one repeated), integer coefficients, dyadic points: the derivatives from
+    the exact Cox-de Boor recursion are what float64 must give, to rounding."""
+    ks = (2, 3)
+    t = (np.array([0, 0, 0, 0.5, 1.5, 1.5, 2, 2, 2]), np.array([-1, -1, -1, -1, 0, 1, 1, 1, 1.0]))
+    rng = np.random.default_rng(2)
+    c = rng.integers(-6, 7, size=(t[0].size - 3, t[1].size - 4)).astype(float)
+    pts = [(Fraction(1, 4), Fraction(-3, 4)), (Fraction(3, 2), Fraction(1, 2)),
+           (Fraction(7, 4), Fraction(0)), (Fraction(2), Fraction(1))]
+    x = np.array([[float(p) for p in q] for q in pts])
+    tf = [[Fraction(v) for v in ta] for ta in t]
+    spl = TensorBSpline(t, c, ks, backend=backend)
+    jac = spl.jacobian(x)
+    for nu in [(1, 0), (0, 1), (2, 1), (1, 3)]:
+        got = spl(x, nu=nu)
+        for r, (p0, p1) in enumerate(pts):
+            exact = sum(Fraction(int(c[i, j])) * _cdb(tf[0], i, ks[0], p0, nu[0])
+                        * _cdb(tf[1], j, ks[1], p1, nu[1])
+                        for i in range(c.shape[0]) for j in range(c.shape[1]))
+            tol = 1e-12 * max(1.0, abs(float(exact)))
+            assert abs(got[r] - float(exact)) <= tol, (nu, r)
+            if sum(nu) == 1:
+                assert abs(jac[r, nu.index(1)] - float(exact)) <= tol, (nu, r)
