@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from ._calib import ROBUST, array_source
 from ._validate import (
     as_real_array,
     check_backend,
@@ -42,10 +43,11 @@ from ._validate import (
     result_dtype,
 )
 from .errors import ModelFileError
-from .fitting import tensor_fit, uniform_clamped_knots
+from .fitting import check_weights, uniform_clamped_knots
 from .reference.tensor import outside_mask, raise_if_outside
 
-__all__ = ["DistortionModel", "FitStats", "fit_distortion", "load_model", "scale_to_box"]
+__all__ = ["DegreeScore", "DistortionModel", "FitStats", "fit_distortion", "load_model",
+           "scale_to_box"]
 
 FORMAT_NAME = "clinterp-distortion-model"
 FORMAT_VERSION = 2
@@ -132,6 +134,24 @@ class FitStats:
         Per-axis RMS and max residual after correction.
     rms_after_total, max_after_total : float
         Overall RMS and max 3-D error after correction.
+    weighted : bool
+        The fit used the samples' own weights (the statistics above are unweighted, over all
+        samples).
+    robust : {"huber", "tukey"} or None
+        The robust rule of the fit (iteratively reweighted least squares).
+    n_downweighted : int
+        Samples beyond the robust rule's threshold at the end: Huber, weight below 1; Tukey,
+        weight 0 (rejected).
+    robust_iterations : int
+        Reweighted refits done (at most ``clinterp._calib.ROBUST_MAX_ITER``).
+    robust_scale : float
+        The final robust scale ``sigma = median|e| / 1.538`` of the residual lengths.
+    folds : int
+        k of the k-fold cross-validation (0: not done).
+    cv_rms : float or None
+        Cross-validated RMS of the 3-D residual length (each fold's samples corrected by the
+        model fitted on the other folds, same box and weights); None when not done or when a
+        fold's training samples do not determine the model.
     """
 
     n_samples: int
@@ -146,6 +166,13 @@ class FitStats:
     max_after: tuple[float, float, float]
     rms_after_total: float
     max_after_total: float
+    weighted: bool = False
+    robust: str | None = None
+    n_downweighted: int = 0
+    robust_iterations: int = 0
+    robust_scale: float = 0.0
+    folds: int = 0
+    cv_rms: float | None = None
 
     @staticmethod
     def residual_summary(residual: np.ndarray) -> tuple[tuple[float, ...], tuple[float, ...],
@@ -168,18 +195,34 @@ class FitStats:
         if not isinstance(d, dict):
             raise ValueError(f"stats must be an object, got {type(d).__name__}")
         names = [f.name for f in fields(cls)]
-        missing = [n for n in names if n not in d]
+        optional = set(_OPTIONAL_STATS)  # added in format 2: absent from older files
+        missing = [n for n in names if n not in d and n not in optional]
         extra = [n for n in d if n not in names]
         if missing or extra:
             raise ValueError(f"stats fields: missing {missing}, unexpected {extra}")
         out: dict[str, Any] = {}
         for f in fields(cls):
+            if f.name not in d:
+                continue
             v = d[f.name]
-            if f.name in ("n_samples", "n_coefficients", "rank"):
+            if f.name == "weighted":
+                if not isinstance(v, bool):
+                    raise ValueError(f"stats.weighted must be a bool, got {v!r}")
+                out[f.name] = v
+            elif f.name == "robust":
+                if v is not None and v not in ("huber", "tukey"):
+                    raise ValueError(f"stats.robust must be null, 'huber' or 'tukey', got {v!r}")
+                out[f.name] = v
+            elif f.name == "cv_rms":
+                if v is not None and not (_is_num(v) and v >= 0):
+                    raise ValueError(f"stats.cv_rms must be null or a number >= 0, got {v!r}")
+                out[f.name] = None if v is None else float(v)
+            elif f.name in ("n_samples", "n_coefficients", "rank", "n_downweighted",
+                            "robust_iterations", "folds"):
                 if not isinstance(v, int) or isinstance(v, bool) or v < 0:
                     raise ValueError(f"stats.{f.name} must be a non-negative int, got {v!r}")
                 out[f.name] = v
-            elif f.name.endswith("_total") or f.name == "condition":
+            elif f.name.endswith("_total") or f.name in ("condition", "robust_scale"):
                 if not _is_num(v) or v < 0:
                     raise ValueError(f"stats.{f.name} must be a non-negative number, got {v!r}")
                 out[f.name] = float(v)
@@ -188,6 +231,10 @@ class FitStats:
                     raise ValueError(f"stats.{f.name} must be a list of 3 numbers, got {v!r}")
                 out[f.name] = tuple(float(x) for x in v)
         return cls(**out)
+
+
+_OPTIONAL_STATS = ("weighted", "robust", "n_downweighted", "robust_iterations", "robust_scale",
+                   "folds", "cv_rms")
 
 
 def _is_num(v: Any) -> bool:
@@ -308,6 +355,10 @@ class DistortionModel:
             raise TypeError(f"stats must be a FitStats, got {type(stats).__name__}")
         self.stats = stats
         self.clamp_rule = clamp_rule
+        #: ``degree="auto"``'s table of :class:`DegreeScore` (None otherwise; not saved)
+        self.selection: tuple[DegreeScore, ...] | None = None
+        #: the least-squares solver of the fit ("normal equations, refined" or "QR"), if fitted
+        self.solver: str | None = None
         self._splines: dict[str, Any] = {}
 
     @property
@@ -834,6 +885,10 @@ def fit_distortion(
     margin: float = 0.0,
     box: tuple[ArrayLike, ArrayLike] | None = None,
     n_knots: int | tuple[int, int, int] | None = None,
+    weights: ArrayLike | None = None,
+    robust: str | None = None,
+    folds: int = 0,
+    progress: Any = None,
 ) -> DistortionModel:
     """Fit a distortion correction mapping measured points to their known truth.
 
@@ -848,9 +903,12 @@ def fit_distortion(
         What the sensor reported.
     truth : array_like, shape (n, 3)
         The known positions.
-    degree : int or tuple of 3 int
+    degree : int, tuple of 3 int, or "auto"
         Degree per axis (Bernstein polynomial degree, or spline degree). Degree 5 has
         ``6**3 = 216`` coefficients per output, so needs well over 216 well-spread samples.
+        ``"auto"``: fit degrees 1..8 with k-fold cross-validation (``folds``, default 5) and
+        keep the smallest whose CV RMS is within 5 % of the best; the table is in
+        :attr:`DistortionModel.selection`.
     basis : {"bernstein", "bspline"}
         Tensor Bernstein polynomials on the box, or tensor B-splines with uniform clamped knots
         on the box.
@@ -862,11 +920,34 @@ def fit_distortion(
     n_knots : int or tuple of 3 int, optional
         ``bspline`` only: interior knots per axis (default 2); ``n_knots + degree + 1``
         coefficients per axis.
+    weights : array_like, shape (n,), optional
+        Non-negative residual weights (``1 / sigma`` of each sample; they multiply its
+        residual, as in :func:`~clinterp.fit_tensor`); weight 0 leaves a sample out.
+    robust : {"huber", "tukey"}, optional
+        Resist outliers (metal near an EM tracker, a dropped sample) by iteratively reweighted
+        least squares on the 3-D residual length ``|e|``: scale ``sigma = median|e| / 1.538``
+        (the MAD of the residual lengths, for isotropic Gaussian noise), Huber weights
+        ``min(1, 2.5 sigma / |e|)`` or Tukey's bisquare ``(1 - (|e| / 7 sigma)^2)^2`` (0
+        beyond; started from Huber's fit), times ``weights``; at most 20 refits in all, until
+        no weight moves by more than 1e-3. ``stats.n_downweighted`` counts the samples beyond
+        the rule's threshold (Huber: weight below 1; Tukey: rejected).
+    folds : int
+        k-fold cross-validation of the fit (0: none): ``stats.cv_rms``.
+    progress : callable, optional
+        Called as ``progress(stage, rows)`` after each block of every pass.
 
     Returns
     -------
     DistortionModel
         With its :class:`FitStats` in ``stats``.
+
+    Notes
+    -----
+    The samples are reduced block by block into the triangular factor of the weighted
+    ``[A | truth - measured]`` (:class:`clinterp.fitting.LeastSquares`: Householder QR, no
+    ``Q``, no normal equations); memory is one block of design rows (about 64 MiB) and the
+    factors, whatever the number of samples. :func:`clinterp.io.fit_files` runs the same passes
+    over point files larger than memory.
 
     Raises
     ------
@@ -888,7 +969,10 @@ def fit_distortion(
         )
     if basis not in _BASES:
         raise ValueError(f"basis must be one of {_BASES}, got {basis!r}")
-    deg = _degree3(degree)
+    auto = isinstance(degree, str)
+    if auto and degree != "auto":
+        raise ValueError(f"degree must be an int, 3 ints or 'auto', got {degree!r}")
+    deg = (1, 1, 1) if auto else _degree3(degree)
     if isinstance(margin, bool) or not isinstance(margin, (int, float, np.floating, np.integer)):
         raise TypeError(f"margin must be a number, got {type(margin).__name__}")
     if not (math.isfinite(margin) and margin >= 0):
@@ -908,26 +992,68 @@ def fit_distortion(
             )
         pad = margin * (hi - lo)
         lo, hi = lo - pad, hi + pad
+    w = check_weights(weights, len(m), like="measured")
+    if robust is not None and robust not in ROBUST:
+        raise ValueError(f"robust must be one of {ROBUST} or None, got {robust!r}")
+    if isinstance(folds, bool) or not isinstance(folds, (int, np.integer)):
+        raise TypeError(f"folds must be an int, got {type(folds).__name__}")
+    if folds < 0 or folds == 1 or folds > len(m):
+        raise ValueError(f"folds must be 0 (no cross-validation) or in [2, {len(m)}], got "
+                         f"{folds}")
+    if n_knots is not None and basis != "bspline":
+        raise ValueError("n_knots is only used with basis='bspline'")
+    return fit_source(array_source(m, tr, w), len(m), "auto" if auto else deg, basis=basis,
+                      lo=lo, hi=hi, n_knots=n_knots, weighted=w is not None, robust=robust,
+                      folds=folds, progress=progress)
+
+
+def fit_source(source: Any, n: int, degree: Any, *, basis: str, lo: np.ndarray, hi: np.ndarray,
+               n_knots: Any = None, weighted: bool = False, robust: str | None = None,
+               folds: int = 0, progress: Any = None) -> DistortionModel:
+    """:func:`fit_distortion` on a source of sample blocks (validated arguments).
+
+    ``source()`` returns a fresh iterator of ``(measured, truth, weights)`` blocks (float64
+    ``(k, 3)``, ``(k, 3)``, ``(k,)`` or None; finite, weights >= 0) holding ``n`` samples in
+    all, inside or around the box ``lo, hi``; every pass of the fit calls it again, so files
+    larger than memory can be fitted (:func:`clinterp.io.fit_files`). ``degree`` is a
+    3-tuple or ``"auto"``.
+    """
+    if isinstance(degree, str):
+        return _select_degree(source, n, basis, lo, hi, n_knots, weighted, robust, folds or 5,
+                              progress)
+    return _fit_model(source, n, basis, _degree3(degree), lo, hi, n_knots, weighted, robust,
+                      folds, progress)
+
+
+#: the degrees ``degree="auto"`` tries, and how close to the best CV RMS the chosen one must be
+AUTO_DEGREES = tuple(range(1, 9))
+AUTO_TOLERANCE = 1.05
+
+
+def _fit_model(source: Any, n: int, basis: str, deg: tuple[int, int, int], lo: np.ndarray,
+               hi: np.ndarray, n_knots: Any, weighted: bool, robust: str | None, folds: int,
+               progress: Any) -> DistortionModel:
+    """One fit of the engine (:mod:`clinterp._calib`) wrapped as a model with its stats."""
+    from . import _calib
+
     knots = None
     if basis == "bspline":
         nk = (DEFAULT_N_KNOTS,) * 3 if n_knots is None else _n_knots3(n_knots)
         knots = tuple(uniform_clamped_knots(float(lo[a]), float(hi[a]), deg[a], nk[a])
                       for a in range(3))
-    elif n_knots is not None:
-        raise ValueError("n_knots is only used with basis='bspline'")
-    # the displacement, fitted on coordinates relative to the box corner (float64)
-    w = hi - lo
-    local = None if knots is None else tuple(t - lo[a] for a, t in enumerate(knots))
-    fit = tensor_fit(m - lo, tr - m, deg, basis=basis, lo=np.zeros(3), hi=w, t=local,
-                     what=f"distortion fit ({basis}, degree {deg})")
-    assert fit.fitted is not None
-    before = FitStats.residual_summary(tr - m)
-    after = FitStats.residual_summary((tr - m) - fit.fitted)
+    def displacement() -> Any:
+        for mb, tb, wb in source():
+            yield mb, tb - mb, wb
+
+    res = _calib.fit(displacement, n, _calib.Design(basis, deg, lo, hi, knots), 3,
+                     robust=robust, folds=folds, what=f"distortion fit ({basis}, degree {deg})",
+                     progress=progress)
+    before, after = res.before, res.after
     stats = FitStats(
-        n_samples=fit.info.n_samples,
-        n_coefficients=fit.info.n_coefficients,
-        rank=fit.info.rank,
-        condition=fit.info.condition,
+        n_samples=n,
+        n_coefficients=res.info.n_coefficients,
+        rank=res.info.rank,
+        condition=res.info.condition,
         rms_before=before[0],  # type: ignore[arg-type]
         max_before=before[1],  # type: ignore[arg-type]
         rms_before_total=before[2],
@@ -936,8 +1062,72 @@ def fit_distortion(
         max_after=after[1],  # type: ignore[arg-type]
         rms_after_total=after[2],
         max_after_total=after[3],
+        weighted=weighted,
+        robust=robust,
+        n_downweighted=res.n_downweighted,
+        robust_iterations=res.iterations,
+        robust_scale=res.scale,
+        folds=folds,
+        cv_rms=res.cv_rms,
     )
-    return DistortionModel(basis, deg, (lo, hi), fit.coefficients, knots, stats)
+    model = DistortionModel(basis, deg, (lo, hi), res.coefficients.reshape(
+        (*_calib.Design(basis, deg, lo, hi, knots).shape, 3)), knots, stats)
+    model.solver = res.solver
+    return model
+
+
+@dataclass(frozen=True)
+class DegreeScore:
+    """One row of ``degree="auto"``'s table (:attr:`DistortionModel.selection`)."""
+
+    degree: int
+    n_coefficients: int
+    train_rms: float | None
+    cv_rms: float | None
+    condition: float | None
+    note: str = ""
+
+
+def _select_degree(source: Any, n: int, basis: str, lo: np.ndarray, hi: np.ndarray,
+                   n_knots: Any, weighted: bool, robust: str | None, folds: int,
+                   progress: Any) -> DistortionModel:
+    """Fit every degree of :data:`AUTO_DEGREES` with k-fold CV; keep the smallest degree whose
+    CV RMS is within :data:`AUTO_TOLERANCE` of the best."""
+    from .errors import FitError
+
+    rows: list[DegreeScore] = []
+    models: dict[int, DistortionModel] = {}
+    for d in AUTO_DEGREES:
+        deg = (d, d, d)
+        nk = (DEFAULT_N_KNOTS,) * 3 if n_knots is None else _n_knots3(n_knots)
+        m_coef = (d + 1) ** 3 if basis == "bernstein" else int(np.prod([k + d + 1 for k in nk]))
+        if n - math.ceil(n / folds) < m_coef:
+            rows.append(DegreeScore(d, m_coef, None, None, None,
+                                    f"{folds}-fold training sets too small"))
+            continue
+        try:
+            mod = _fit_model(source, n, basis, deg, lo, hi, n_knots, weighted, robust, folds,
+                             progress)
+        except FitError as exc:
+            rows.append(DegreeScore(d, m_coef, None, None, None,
+                                    f"rank deficient ({exc.rank} of {m_coef})"))
+            continue
+        st = mod.stats
+        assert st is not None
+        rows.append(DegreeScore(d, m_coef, st.rms_after_total, st.cv_rms, st.condition,
+                                "" if st.cv_rms is not None else "a fold is rank deficient"))
+        models[d] = mod
+    scored = [r for r in rows if r.cv_rms is not None]
+    if not scored:
+        raise FitError(
+            f"degree='auto': no degree in {AUTO_DEGREES[0]}..{AUTO_DEGREES[-1]} could be "
+            f"cross-validated with {folds} folds on {n} samples",
+            n_samples=n, n_coefficients=0)
+    best = min(r.cv_rms for r in scored)  # type: ignore[type-var]
+    chosen = next(r for r in scored if r.cv_rms <= AUTO_TOLERANCE * best)  # type: ignore
+    model = models[chosen.degree]
+    model.selection = tuple(rows)
+    return model
 
 
 def _n_knots3(n_knots: Any) -> tuple[int, int, int]:

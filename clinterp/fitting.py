@@ -54,21 +54,178 @@ class SolveInfo:
 _BLOCK_BYTES = 64 << 20
 
 
-def _solve(a: np.ndarray, y: np.ndarray, what: str = "fit") -> tuple[np.ndarray, SolveInfo]:
+def _solve(a: np.ndarray, y: np.ndarray, what: str = "fit",
+           weights: np.ndarray | None = None) -> tuple[np.ndarray, SolveInfo]:
     """Least-squares solution of ``a @ c ≈ y`` (``y`` of shape (n, p)) with rank checks."""
-    return _solve_rows(lambda sl: a[sl], a.shape[0], a.shape[1], y, what)
+    if y.shape[1] > a.shape[1]:  # many right-hand sides (a pseudo-inverse): factor a alone
+        return _solve_dense(a, y, what)
+    return _solve_rows(lambda sl: a[sl], a.shape[0], a.shape[1], y, what, weights)
+
+
+class LeastSquares:
+    """Streaming least squares: the triangular factor of the weighted ``[A | Y]``, row block by
+    row block (a tall-skinny QR that never forms ``Q``).
+
+    ``add(a, y, w)`` stacks a block under the current factor and re-triangularises it with
+    LAPACK's Householder QR (``mode='r'``), so memory is one block plus an ``(m+p)^2`` factor,
+    whatever the number of samples, and the residual norms come with the factor: the column
+    norms of its ``Y`` corner. Householder QR is backward stable column by column, so the
+    solution is as accurate as a dense QR solve (no normal equations: their squared condition
+    number would lose the answer for the degree 8-10 designs, cond 4e6-3e8).
+
+    Parameters
+    ----------
+    m : int
+        Columns of the design (coefficients per component).
+    p : int
+        Right-hand sides (value components).
+    block_bytes : int
+        Rows are gathered into a buffer of about this size (at least ``4 (m + p)`` rows) and
+        reduced when it is full: larger blocks run LAPACK faster, smaller ones hold less.
+    """
+
+    def __init__(self, m: int, p: int, block_bytes: int = _BLOCK_BYTES) -> None:
+        self.m, self.p = m, p
+        self.n = 0
+        self.weight_sum = 0.0
+        width = m + p
+        self._flush_rows = max(4 * width, block_bytes // (8 * width))
+        self._buf: np.ndarray | None = None  # [R; new rows], allocated on first use
+        self._r_rows = 0  # rows of R at the top of the buffer
+        self._fill = 0  # rows in the buffer (R and new rows)
+
+    def _buffer(self) -> np.ndarray:
+        if self._buf is None:
+            self._buf = np.empty((self._flush_rows + self.m + self.p, self.m + self.p))
+        return self._buf
+
+    def add(self, a: np.ndarray, y: np.ndarray, w: np.ndarray | None = None) -> None:
+        """Add rows ``a`` (k, m) with values ``y`` (k, p) and residual weights ``w`` (k,)."""
+        k = a.shape[0]
+        if k == 0:
+            return
+        if w is not None:
+            self.weight_sum += float(np.sum(w))
+            self.n += int(np.count_nonzero(w))  # samples that count
+        else:
+            self.weight_sum += k
+            self.n += k
+        done = 0
+        while done < k:
+            buf = self._buffer()
+            room = buf.shape[0] - self._fill
+            take = min(room, k - done)
+            dst = buf[self._fill : self._fill + take]
+            dst[:, : self.m] = a[done : done + take]
+            dst[:, self.m :] = y[done : done + take]
+            if w is not None:
+                dst *= w[done : done + take, None]
+            self._fill += take
+            done += take
+            if self._fill == buf.shape[0]:
+                self._flush()
+
+    def _flush(self) -> None:
+        if self._buf is None or self._fill == self._r_rows:
+            return
+        r: np.ndarray = np.linalg.qr(self._buf[: self._fill], mode="r")  # type: ignore[assignment]
+        self._r_rows = self._fill = r.shape[0]
+        self._buf[: r.shape[0]] = r
+
+    @property
+    def _r(self) -> np.ndarray:
+        self._flush()
+        if self._buf is None:
+            return np.zeros((0, self.m + self.p))
+        return self._buf[: self._r_rows]
+
+    @_r.setter
+    def _r(self, value: np.ndarray) -> None:
+        buf = self._buffer()
+        self._buf = buf if value.shape[0] <= buf.shape[0] else np.empty(
+            (value.shape[0] + self._flush_rows, self.m + self.p))
+        self._buf[: value.shape[0]] = value
+        self._r_rows = self._fill = value.shape[0]
+
+    def merge(self, other: LeastSquares) -> None:
+        """Add the rows of another accumulator (through its factor: k-fold cross-validation)."""
+        r = other._r
+        n, ws = self.n + other.n, self.weight_sum + other.weight_sum
+        self.add(r[:, : self.m], r[:, self.m :])
+        self.n, self.weight_sum = n, ws
+        self._flush()
+
+    def copy(self) -> LeastSquares:
+        """An independent accumulator with the same rows."""
+        out = LeastSquares(self.m, self.p, block_bytes=0)
+        out._r = self._r.copy()
+        out.n, out.weight_sum = self.n, self.weight_sum
+        return out
+
+    def factor(self) -> np.ndarray:
+        """The upper-triangular factor ``R`` of ``[A | Y]`` (zero rows appended to ``m + p``)."""
+        self._flush()
+        r = self._r
+        if r.shape[0] < self.m + self.p:
+            r = np.vstack([r, np.zeros((self.m + self.p - r.shape[0], self.m + self.p))])
+        return r
+
+    def residual_norms(self) -> np.ndarray:
+        """The 2-norm of the (weighted) least-squares residual of each component (p,)."""
+        r = self.factor()
+        return np.sqrt(np.einsum("ij,ij->j", r[self.m :, self.m :], r[self.m :, self.m :]))
+
+    def solve(self, what: str = "fit") -> tuple[np.ndarray, SolveInfo]:
+        """The least-squares solution ``c`` (m, p) and its diagnostics.
+
+        Columns are scaled to unit norm (their norms are those of ``R``'s columns), the scaled
+        triangle is decomposed by an SVD for the rank and the condition number, and the solution
+        is ``V S^-1 U^T (Q^T Y)`` unscaled. Raises FitError when underdetermined or rank
+        deficient.
+        """
+        n, m = self.n, self.m
+        if n < m:
+            raise FitError(
+                f"{what} is underdetermined: {n} samples for {m} coefficients (need at least "
+                f"{m}, and well-spread samples)",
+                n_samples=n,
+                n_coefficients=m,
+            )
+        r = self.factor()
+        raa, ray = r[:m, :m], r[:m, m:]
+        norms = np.sqrt(np.einsum("ij,ij->j", raa, raa))
+        safe = np.where(norms > 0, norms, 1.0)
+        u, s, vt = np.linalg.svd(raa / safe)
+        tol = s[0] * max(n, m) * _EPS if s.size else 0.0
+        rank = int(np.count_nonzero(s > tol))
+        cond = float(s[0] / s[-1]) if s.size and s[-1] > 0 else float("inf")
+        if rank < m:
+            empty = np.flatnonzero(norms == 0)
+            hint = (
+                f"; basis function(s) {empty[:5].tolist()} vanish at every sample"
+                if empty.size
+                else "; the samples do not determine every coefficient (for example all points "
+                "on a plane or a curve, or too few distinct values along an axis)"
+            )
+            raise FitError(
+                f"{what} is rank deficient: design matrix of {n} samples x {m} coefficients "
+                f"has numerical rank {rank} < {m} (condition number {cond:.3e}){hint}",
+                n_samples=n,
+                n_coefficients=m,
+                rank=rank,
+                condition=cond,
+            )
+        c = vt.T @ ((u.T @ ray) / s[:, None])
+        c /= safe[:, None]
+        return c, SolveInfo(n, m, rank, cond)
 
 
 def _solve_rows(
-    rows: Callable[[slice], np.ndarray], n: int, m: int, y: np.ndarray, what: str
+    rows: Callable[[slice], np.ndarray], n: int, m: int, y: np.ndarray, what: str,
+    weights: np.ndarray | None = None,
 ) -> tuple[np.ndarray, SolveInfo]:
-    """Least squares for a design given by blocks of rows, ``rows(slice) -> (len, m)``.
-
-    Columns are scaled to unit norm (a first pass accumulates the norms), then the scaled design
-    is triangularised block by block (``[R; A_block] = Q' R'``, carrying ``Q^T y`` along: a
-    tall-skinny QR, so memory stays at one block), ``R = U S V^T``, and the solution is
-    ``V S^-1 U^T Q^T y`` unscaled. Raises FitError when underdetermined or rank deficient.
-    """
+    """Least squares for a design given by blocks of rows, ``rows(slice) -> (len, m)``, with
+    optional residual weights: :class:`LeastSquares` over blocks of about ``_BLOCK_BYTES``."""
     if n < m:
         raise FitError(
             f"{what} is underdetermined: {n} samples for {m} coefficients (need at least {m}, "
@@ -76,56 +233,83 @@ def _solve_rows(
             n_samples=n,
             n_coefficients=m,
         )
-    step = max(m, _BLOCK_BYTES // (8 * max(m, 1)))
-    blocks = [slice(i, min(i + step, n)) for i in range(0, n, step)]
-    if len(blocks) == 1:
-        a = rows(blocks[0])
-        norms = np.sqrt(np.einsum("ij,ij->j", a, a))
-        safe = np.where(norms > 0, norms, 1.0)
-        q, r = np.linalg.qr(a / safe)
-        qty = q.T @ y
-    else:
-        sq = np.zeros(m)
-        for sl in blocks:
-            a = rows(sl)
-            sq += np.einsum("ij,ij->j", a, a)
-        norms = np.sqrt(sq)
-        safe = np.where(norms > 0, norms, 1.0)
-        r = np.zeros((0, m))
-        qty = np.zeros((0, y.shape[1]))
-        for sl in blocks:
-            q, r = np.linalg.qr(np.vstack([r, rows(sl) / safe]))
-            qty = q.T @ np.vstack([qty, y[sl]])
-    u, s, vt = np.linalg.svd(r)
-    tol = s[0] * max(n, m) * _EPS if s.size else 0.0
-    rank = int(np.count_nonzero(s > tol))
-    cond = float(s[0] / s[-1]) if s.size and s[-1] > 0 else float("inf")
-    if rank < m:
-        empty = np.flatnonzero(norms == 0)
-        hint = (
-            f"; basis function(s) {empty[:5].tolist()} vanish at every sample"
-            if empty.size
-            else "; the samples do not determine every coefficient (for example all points on "
-            "a plane or a curve, or too few distinct values along an axis)"
-        )
+    acc = LeastSquares(m, y.shape[1])
+    step = max(m, _BLOCK_BYTES // (8 * max(m + y.shape[1], 1)))
+    for i in range(0, n, step):
+        sl = slice(i, min(i + step, n))
+        acc.add(rows(sl), y[sl], None if weights is None else weights[sl])
+    return acc.solve(what)
+
+
+def _solve_dense(a: np.ndarray, y: np.ndarray, what: str) -> tuple[np.ndarray, SolveInfo]:
+    """One-block solve for many right-hand sides (``y`` wider than ``a``): QR of the scaled
+    ``a``, then the SVD of its triangle, as :meth:`LeastSquares.solve`."""
+    n, m = a.shape
+    if n < m:
         raise FitError(
-            f"{what} is rank deficient: design matrix of {n} samples x {m} coefficients has "
-            f"numerical rank {rank} < {m} (condition number {cond:.3e}){hint}",
+            f"{what} is underdetermined: {n} samples for {m} coefficients (need at least {m}, "
+            "and well-spread samples)",
             n_samples=n,
             n_coefficients=m,
-            rank=rank,
-            condition=cond,
         )
-    c = vt.T @ ((u.T @ qty) / s[:, None])
-    c /= safe[:, None]
-    return c, SolveInfo(n, m, rank, cond)
+    norms = np.sqrt(np.einsum("ij,ij->j", a, a))
+    safe = np.where(norms > 0, norms, 1.0)
+    q, r = np.linalg.qr(a / safe)
+    acc = LeastSquares(m, y.shape[1])
+    acc._r = np.hstack([r * safe, q.T @ y])  # R of [A | Y] up to the Y corner (unused here)
+    acc.n = n
+    return acc.solve(what)
 
 
-def _pinv_info(b: np.ndarray, what: str) -> tuple[np.ndarray, SolveInfo, np.ndarray]:
-    """Pseudo-inverse of one axis's basis matrix (via :func:`_solve` on the identity)."""
+def _pinv_info(b: np.ndarray, what: str, w: np.ndarray | None = None
+               ) -> tuple[np.ndarray, SolveInfo, np.ndarray]:
+    """Pseudo-inverse of one axis's basis matrix (via :func:`_solve` on the identity); with
+    residual weights ``w``, the weighted one, ``pinv(W B) W``."""
     n = b.shape[0]
-    pinv, info = _solve(b, np.eye(n), what)
+    if w is None:
+        pinv, info = _solve(b, np.eye(n), what)
+    else:
+        keep = w > 0
+        pinv_k, info = _solve(b[keep] * w[keep, None], np.diag(w[keep]), what)
+        pinv = np.zeros((b.shape[1], n))
+        pinv[:, keep] = pinv_k
     return pinv, info, np.sqrt(np.einsum("ij,ij->j", b, b))
+
+
+def _grid_weights(weights: Any, grid_shape: tuple[int, ...]) -> list[np.ndarray] | None:
+    """Per-axis weights of a grid fit: a sequence of N vectors, or a full array of the grid's
+    shape that is their outer product (anything else breaks the separable solve)."""
+    if weights is None:
+        return None
+    ndim = len(grid_shape)
+    if isinstance(weights, (list, tuple)):
+        if len(weights) != ndim:
+            raise ValueError(f"weights must be {ndim} per-axis vectors (or an array of the grid "
+                             f"shape {grid_shape}), got {len(weights)} vectors")
+        return [check_weights(wa, grid_shape[a], f"weights[{a}]", f"axes[{a}]")  # type: ignore
+                for a, wa in enumerate(weights)]
+    w = as_real_array(weights, "weights", dtype=np.float64)
+    if w.shape != grid_shape:
+        raise ValueError(f"weights must have the grid's shape {grid_shape} (or be {ndim} "
+                         f"per-axis vectors), got shape {w.shape}")
+    if (w < 0).any() or not (w > 0).any():
+        raise ValueError("weights must be non-negative with some positive")
+    # a positive rank-1 tensor is the outer product of its fibres through its largest entry
+    peak = np.unravel_index(int(np.argmax(w)), w.shape)
+    parts = []
+    for a in range(ndim):
+        idx = list(peak)
+        idx[a] = slice(None)  # type: ignore[call-overload]
+        parts.append(w[tuple(idx)] / (w[peak] ** ((ndim - 1) / ndim)))
+    outer = parts[0]
+    for v in parts[1:]:
+        outer = np.multiply.outer(outer, v)
+    if not np.allclose(outer, w, rtol=1e-12, atol=1e-300):
+        raise ValueError(
+            "weights on a grid must be separable (an outer product of per-axis weights) to keep "
+            "the separable solve; pass per-axis vectors, or use fit_tensor on the flattened grid "
+            "for general weights")
+    return parts
 
 
 def _rank_cond(b: np.ndarray) -> tuple[int, float]:
@@ -138,12 +322,26 @@ def _rank_cond(b: np.ndarray) -> tuple[int, float]:
     return rank, float(s[0] / s[-1]) if s[-1] > 0 else float("inf")
 
 
-def _kron_rows(mats: Sequence[np.ndarray]) -> np.ndarray:
-    """Row-wise Kronecker product: ``out[s, (i1, ..., iN)] = prod_a mats[a][s, i_a]`` (C order)."""
-    out = mats[0]
-    n = out.shape[0]
-    for b in mats[1:]:
-        out = (out[:, :, None] * b[:, None, :]).reshape(n, -1)
+def _kron_rows(mats: Sequence[np.ndarray], out: np.ndarray | None = None) -> np.ndarray:
+    """Row-wise Kronecker product: ``out[s, (i1, ..., iN)] = prod_a mats[a][s, i_a]`` (C order).
+
+    The last product is written straight into ``out`` (shape ``(n, prod m_a)``, any row stride
+    with contiguous columns, e.g. the first columns of a wider block) when given.
+    """
+    n = mats[0].shape[0]
+    if len(mats) == 1:
+        if out is None:
+            return mats[0]
+        out[...] = mats[0]
+        return out
+    acc = mats[0]
+    for b in mats[1:-1]:
+        acc = (acc[:, :, None] * b[:, None, :]).reshape(n, -1)
+    last = mats[-1]
+    if out is None:
+        return (acc[:, :, None] * last[:, None, :]).reshape(n, -1)
+    np.multiply(acc[:, :, None], last[:, None, :],
+                out=out.reshape(n, acc.shape[1], last.shape[1]))
     return out
 
 
@@ -255,6 +453,23 @@ def _knots(
 
 def _is_count(v: Any) -> bool:
     return isinstance(v, (int, np.integer)) and not isinstance(v, bool)
+
+
+def check_weights(weights: ArrayLike | None, n: int, name: str = "weights",
+                  like: str = "x") -> np.ndarray | None:
+    """Validate residual weights: None, or shape (n,), finite, >= 0, some positive."""
+    if weights is None:
+        return None
+    w = as_real_array(weights, name, dtype=np.float64, ndim=1)
+    if w.shape != (n,):
+        raise ValueError(f"{name} must have shape ({n},) (one per sample of {like}), got shape "
+                         f"{w.shape}")
+    if (w < 0).any():
+        i = int(np.argmax(w < 0))
+        raise ValueError(f"{name} must be non-negative, got {name}[{i}]={w[i]}")
+    if not (w > 0).any():
+        raise ValueError(f"{name} are all zero: no sample would be fitted")
+    return w
 
 
 def _values(y: ArrayLike, n: int, name: str = "y") -> tuple[np.ndarray, tuple[int, ...]]:
@@ -416,14 +631,7 @@ def fit_polynomial_1d(
     deg = check_int(degree, "degree", 0)
     if t is not None and basis != "bspline":
         raise ValueError(f"t (knots) is only used with basis='bspline', got basis={basis!r}")
-    w = None
-    if weights is not None:
-        w = as_real_array(weights, "weights", dtype=np.float64, ndim=1)
-        if w.shape != (n,):
-            raise ValueError(f"weights must have shape ({n},) like x, got shape {w.shape}")
-        if (w < 0).any():
-            i = int(np.argmax(w < 0))
-            raise ValueError(f"weights must be non-negative, got weights[{i}]={w[i]}")
+    w = check_weights(weights, n)
     blo, bhi = _box(lo, hi, np.array([xx.min()]), np.array([xx.max()]))
     if basis == "power":
         s = (2.0 * xx - blo[0] - bhi[0]) / (bhi[0] - blo[0])
@@ -513,6 +721,7 @@ def tensor_fit(
     t: Any = None,
     k: Any = None,
     what: str = "tensor fit",
+    weights: ArrayLike | None = None,
 ) -> TensorFit:
     """:func:`fit_tensor` without building the evaluator (returns coefficients and diagnostics)."""
     xx = as_real_array(x, "x", dtype=np.float64, ndim=2, allow_empty=False)
@@ -520,6 +729,7 @@ def tensor_fit(
     if ndim < 1:
         raise ValueError(f"x must have shape (n, ndim) with ndim >= 1, got {xx.shape}")
     yy, vshape = _values(y, n)
+    w = check_weights(weights, n)
     ks, is_spline = _basis_args(ndim, degrees, basis, t, k)
     blo, bhi = _box(lo, hi, xx.min(axis=0), xx.max(axis=0))
     knots = _knots(t, ks, blo, bhi) if is_spline else None
@@ -527,15 +737,13 @@ def tensor_fit(
         (d + 1) if basis == "bernstein" else knots[a].size - d - 1  # type: ignore[index]
         for a, d in enumerate(ks)
     )
-    m_total = int(np.prod(shape))
+    from . import _calib
 
-    def rows(sl: slice) -> np.ndarray:
-        return _kron_rows([_axis_basis(basis, a, ks[a], xx[sl, a], blo, bhi, knots)
-                           for a in range(ndim)])
-
-    c, info = _solve_rows(rows, n, m_total, yy, what)
-    step = max(1, _BLOCK_BYTES // (8 * m_total))
-    fitted = np.concatenate([rows(slice(i, i + step)) @ c for i in range(0, n, step)])
+    design = _calib.Design(basis, ks, blo, bhi, knots)
+    res = _calib.fit(_calib.array_source(xx, yy, w), n, design, yy.shape[1], what=what)
+    c, info = res.coefficients, res.info
+    fitted = np.concatenate([design.rows_t(xx[i : i + design.step]).T @ c
+                             for i in range(0, n, design.step)])
     fitted = fitted.reshape((n, *vshape))
     return TensorFit(basis, c.reshape(shape + vshape), blo, bhi, ks, knots, info, fitted)
 
@@ -550,6 +758,7 @@ def fit_tensor(
     hi: ArrayLike | None = None,
     t: Any = None,
     k: int | Sequence[int] | None = None,
+    weights: ArrayLike | None = None,
 ) -> Any:
     """Least-squares fit of an N-D tensor-product polynomial to scattered samples.
 
@@ -576,11 +785,22 @@ def fit_tensor(
         box.
     k : int or sequence of int, optional
         ``bspline`` only: the spline degree per axis (alias of ``degrees``).
+    weights : array_like, shape (n,), optional
+        Non-negative residual weights: minimises ``sum_s (w_s * (f(x_s) - y_s))**2`` (they
+        multiply the residuals, as in :func:`fit_polynomial_1d`, ``numpy.polyfit`` and
+        ``scipy.interpolate.make_lsq_spline``; ``1 / sigma_s`` for samples of known standard
+        deviation). Samples of weight 0 do not count.
 
     Returns
     -------
     TensorBernstein or TensorBSpline
         The model, coefficients of shape ``(m_1, ..., m_ndim) + value_shape`` in float64.
+
+    Notes
+    -----
+    The design rows are built block by block and reduced into the triangular factor of the
+    weighted ``[A | y]`` (:class:`LeastSquares`: Householder QR, no ``Q``, no normal
+    equations), so memory is one block (about 64 MiB) plus the factor, whatever ``n``.
 
     Raises
     ------
@@ -590,7 +810,8 @@ def fit_tensor(
     ValueError, TypeError
         Bad arguments.
     """
-    return tensor_fit(x, y, degrees, basis=basis, lo=lo, hi=hi, t=t, k=k).evaluator()
+    return tensor_fit(x, y, degrees, basis=basis, lo=lo, hi=hi, t=t, k=k,
+                      weights=weights).evaluator()
 
 
 # --------------------------------------------------------------------------------------------
@@ -608,6 +829,7 @@ def tensor_fit_grid(
     hi: ArrayLike | None = None,
     t: Any = None,
     k: Any = None,
+    weights: Any = None,
 ) -> TensorFit:
     """:func:`fit_tensor_grid` without building the evaluator."""
     if isinstance(axes, np.ndarray) and axes.ndim == 1:
@@ -629,6 +851,7 @@ def tensor_fit_grid(
             f"axes of lengths {list(grid_shape)}), got shape {vals.shape}"
         )
     ks, is_spline = _basis_args(ndim, degrees, basis, t, k)
+    wa = _grid_weights(weights, grid_shape)
     blo, bhi = _box(lo, hi, np.array([a.min() for a in ax]), np.array([a.max() for a in ax]))
     knots = _knots(t, ks, blo, bhi) if is_spline else None
     n_total = int(np.prod(grid_shape))
@@ -638,7 +861,8 @@ def tensor_fit_grid(
     c = vals
     for a, b in enumerate(mats):
         try:
-            pinv, info, _ = _pinv_info(b, f"grid fit along axis {a}")
+            pinv, info, _ = _pinv_info(b, f"grid fit along axis {a}",
+                                       None if wa is None else wa[a])
         except FitError as exc:
             # the full design B_1 ⊗ ... ⊗ B_N has rank prod(rank_a), condition prod(cond_a)
             rc = [_rank_cond(bb) for bb in mats]
@@ -668,6 +892,7 @@ def fit_tensor_grid(
     hi: ArrayLike | None = None,
     t: Any = None,
     k: int | Sequence[int] | None = None,
+    weights: Any = None,
 ) -> Any:
     """Least-squares tensor-product fit to samples on a full rectilinear grid.
 
@@ -685,6 +910,11 @@ def fit_tensor_grid(
         ``(axes[0][i_1], ..., axes[N-1][i_N])``).
     degrees, basis, lo, hi, t, k
         As in :func:`fit_tensor`; the default box is the grid's bounding box.
+    weights : sequence of N array_like, or array_like of the grid's shape, optional
+        Residual weights (as in :func:`fit_tensor`) that keep the solve separable: one vector
+        per axis, ``w[i_1, ..., i_N] = w_1[i_1] ... w_N[i_N]``, or the full array of such a
+        product (checked; any other array raises ValueError: use :func:`fit_tensor` on the
+        flattened grid). Each axis then uses the weighted pseudo-inverse ``pinv(W_a B_a) W_a``.
 
     Returns
     -------
@@ -700,4 +930,4 @@ def fit_tensor_grid(
         Bad arguments.
     """
     return tensor_fit_grid(axes, values, degrees, basis=basis, lo=lo, hi=hi, t=t,
-                           k=k).evaluator()
+                           k=k, weights=weights).evaluator()
