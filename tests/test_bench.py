@@ -530,3 +530,14 @@ def test_field_benchmark_tiny() -> None:
     assert max(row["accuracy_former"]["max_ulp"][:2]) > 2.0
     text = bench_field.markdown(row)
     assert "jacobian f32 ≥ 30 % of correct f32" in text and "the floor" in text
+
+
+def test_fit_benchmark_tiny(tmp_path: Path) -> None:
+    """bench/fit.py runs its subprocesses at a tiny size and reports both sides and targets."""
+    from bench import fit as bench_fit
+
+    s = bench_fit.run(3000, 4000, 3, 1, tmp_path)
+    assert s["clinterp_s"] > 0 and s["lstsq_s"] > 0 and s["lstsq_MB"] >= 0
+    assert s["coef_rel_diff"] < 1e-9 and s["big_n"] == 4000
+    text = bench_fit.markdown(s)
+    assert "≤ 1/8 of lstsq's peak memory" in text and "1e7: ≤ 60 s (aim)" in text
