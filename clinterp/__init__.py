@@ -49,6 +49,7 @@ _EXPORTS: dict[str, str] = {
     "write_points": "io",
     "correct_file": "io",
     "correct_files": "io",
+    "fit_files": "io",
     # engine
     "devices": "engine",
     "DeviceInfo": "engine",
@@ -82,7 +83,14 @@ if TYPE_CHECKING:  # pragma: no cover
     )
     from .fitting import PowerPolynomial, fit_polynomial_1d, fit_tensor, fit_tensor_grid
     from .grid import GridInterpolator
-    from .io import correct_file, correct_files, open_cloud, read_points, write_points
+    from .io import (
+        correct_file,
+        correct_files,
+        fit_files,
+        open_cloud,
+        read_points,
+        write_points,
+    )
     from .tensor import TensorBernstein, TensorBSpline
 
 

@@ -2,8 +2,9 @@
 
 ::
 
-    clinterp fit MEASURED TRUTH -o MODEL [--degree 5] [--basis bernstein|bspline] [--margin M]
-                 [--folds 5] [--plot FILE.png]
+    clinterp fit MEASURED TRUTH -o MODEL [--degree 5|auto] [--basis bernstein|bspline]
+                 [--margin M] [--folds 5] [--weights FILE] [--robust huber|tukey] [--progress]
+                 [--plot FILE.png]
     clinterp correct -m MODEL INPUT [OUTPUT] [--chunk N] [--device D] [--outside MODE]
                  [--in-place] [--new-offset] [--keep-normals] [--serial]
     clinterp correct -m MODEL INPUT... -O DIR [-j N] [...]
@@ -68,6 +69,17 @@ def _positive_int(text: str) -> int:
     return v
 
 
+def _degree_arg(text: str) -> int | str:
+    """``--degree``: a positive integer, or ``auto``."""
+    if text.strip().lower() == "auto":
+        return "auto"
+    try:
+        return _positive_int(text)
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(
+            f"expected a positive integer or 'auto', got {text!r}") from None
+
+
 def _nonneg_float(text: str) -> float:
     try:
         v = float(text)
@@ -106,13 +118,6 @@ def _require_matplotlib() -> Any:
             "`pip install 'clinterp[plot]'`"
         ) from None
     return plt
-
-
-def _residual_stats(r: np.ndarray) -> tuple[float, float, np.ndarray]:
-    """RMS and max of the 3-D residual length, RMS per axis."""
-    length2 = np.einsum("ij,ij->i", r, r)
-    return (float(np.sqrt(length2.mean())), float(np.sqrt(length2.max())),
-            np.sqrt((r**2).mean(axis=0)))
 
 
 def _fmt(v: float) -> str:
@@ -237,10 +242,17 @@ def plot_fit(
 # ---------------------------------------------------------------------------------- fit
 
 
+def _fit_progress(args: argparse.Namespace) -> bool:
+    """A progress bar with ``--progress``, or when stderr is a terminal and tqdm is there."""
+    if args.progress:
+        return True
+    return sys.stderr.isatty() and importlib.util.find_spec("tqdm") is not None
+
+
 def _cmd_fit(args: argparse.Namespace) -> int:
-    from .distortion import fit_distortion
-    from .io import read_points
-    from .io._base import check_writable
+    from .errors import FitError
+    from .io import fit_files, read_points
+    from .io._base import check_readable, check_writable, file_format
 
     out = check_writable(args.output, "-o MODEL")
     if args.plot:
@@ -248,66 +260,128 @@ def _cmd_fit(args: argparse.Namespace) -> int:
         check_writable(args.plot, "--plot")
     if args.folds == 1:
         raise UserError("--folds must be >= 2 (or 0 to skip cross-validation), got 1")
-    measured = read_points(args.measured, dtype=np.float64, name="MEASURED")
-    truth = read_points(args.truth, dtype=np.float64, name="TRUTH")
-    n = len(measured)
-    if len(truth) != n:
-        raise UserError(
-            f"MEASURED has {n} points but TRUTH has {len(truth)}; they must hold the same "
-            "points in the same order"
-        )
-    ncoef = _n_coefficients(args.basis, args.degree)
-    if n < ncoef:
-        raise UserError(
-            f"too few samples for degree {args.degree} ({args.basis}): {n} samples, but the "
-            f"model has {ncoef} coefficients per axis; give at least {ncoef} (several times "
-            "more, well spread) or lower --degree"
-        )
+    for path, name in ((args.measured, "MEASURED"), (args.truth, "TRUTH")):
+        file_format(path, name)
+        check_readable(path, name)
+    if args.weights is not None:
+        check_readable(args.weights, "--weights")
+    auto = args.degree == "auto"
+    options = dict(weights=args.weights, basis=args.basis, margin=args.margin,
+                   robust=args.robust, progress=_fit_progress(args))
     t0 = time.perf_counter()
-    model = fit_distortion(measured, truth, args.degree, basis=args.basis, margin=args.margin)
+    try:
+        model = fit_files(args.measured, args.truth, args.degree, folds=args.folds, **options)
+    except FitError as exc:
+        if auto or exc.n_samples >= exc.n_coefficients:
+            raise
+        raise UserError(
+            f"too few samples for degree {args.degree} ({args.basis}): {exc.n_samples} "
+            f"samples, but the model has {exc.n_coefficients} coefficients per axis; give at "
+            f"least {exc.n_coefficients} (several times more, well spread) or lower --degree"
+        ) from None
     t_fit = time.perf_counter() - t0
-    corrected = cast(np.ndarray, model.correct(measured, backend="numpy"))
-    rb, mb, ab = _residual_stats(truth - measured)
-    ra, ma, aa = _residual_stats(truth - corrected)
     st = model.stats
-    lo, hi = model.box
-    print(f"fit: {n} samples, {args.basis} degree {args.degree}, "
-          f"{ncoef} coefficients per axis ({3 * ncoef} in all), fitted in {t_fit:.2f} s")
-    if st is not None:
-        print(f"design matrix: rank {st.rank} of {st.n_coefficients}, "
-              f"condition number {st.condition:.3g}")
-    print(f"box: lo [{', '.join(_fmt(v) for v in lo)}]  hi [{', '.join(_fmt(v) for v in hi)}]")
-    print(f"{'residual |truth - point|':<26}{'RMS':>11}{'max':>11}"
-          f"{'RMS x':>11}{'RMS y':>11}{'RMS z':>11}")
-    for label, r, m, a in (("before (measured)", rb, mb, ab), ("after (corrected)", ra, ma, aa)):
-        print(f"  {label:<24}{_fmt(r):>11}{_fmt(m):>11}"
-              + "".join(f"{_fmt(v):>11}" for v in a))
-    if args.folds:
-        per_fold = n - math.ceil(n / args.folds)
-        if per_fold < ncoef:
-            print(f"cross-validation skipped: {args.folds}-fold training sets have {per_fold} "
-                  f"samples, fewer than the {ncoef} coefficients")
+    assert st is not None
+    n, ncoef = st.n_samples, st.n_coefficients
+    degree = model.degree[0]
+    if auto:
+        _report_selection(model, args, t_fit)
+    else:
+        print(f"fit: {n} samples, {args.basis} degree {degree}, "
+              f"{ncoef} coefficients per axis ({3 * ncoef} in all), fitted in {t_fit:.2f} s")
+    _report_fit(model, args)
+    if st.folds:
+        per_fold = n - math.ceil(n / st.folds)
+        if st.cv_rms is None and per_fold < ncoef:
+            print(f"cross-validation skipped: {st.folds}-fold training sets have about "
+                  f"{per_fold} samples, fewer than the {ncoef} coefficients")
+        elif st.cv_rms is None:
+            print(f"cross-validation skipped: the training samples of a {st.folds}-fold split "
+                  "do not determine the model")
         else:
-            cv = cross_validate(measured, truth, args.degree, basis=args.basis,
-                                box=model.box, folds=args.folds)
-            ratio = cv / ra if ra > 0 else math.inf
-            print(f"{args.folds}-fold cross-validated RMS: {_fmt(cv)} "
+            cv = st.cv_rms
+            ratio = cv / st.rms_after_total if st.rms_after_total > 0 else math.inf
+            print(f"{st.folds}-fold cross-validated RMS: {_fmt(cv)} "
                   f"({ratio:.2f} x the training RMS)")
-            if ratio > OVERFIT_RATIO:
-                _overfit_advice(measured, truth, args, model.box, cv, ratio)
+            if ratio > OVERFIT_RATIO and not auto:
+                _overfit_advice(args, options, n, cv, ratio)
     model.save(out)
     print(f"wrote {out}")
-    if args.plot:
+    if args.plot:  # the plot needs every sample in memory
+        measured = read_points(args.measured, dtype=np.float64, name="MEASURED")
+        truth = read_points(args.truth, dtype=np.float64, name="TRUTH")
+        corrected = cast(np.ndarray, model.correct(measured, backend="numpy"))
         plot_fit(args.plot, measured, truth, corrected,
-                 title=f"{Path(args.measured).name}: {args.basis} degree {args.degree}, "
+                 title=f"{Path(args.measured).name}: {args.basis} degree {degree}, "
                  f"{n} samples")
         print(f"wrote {args.plot}")
     return 0
 
 
-def _overfit_advice(measured: np.ndarray, truth: np.ndarray, args: argparse.Namespace,
-                    box: Any, cv: float, ratio: float) -> None:
-    n = len(measured)
+def _report_fit(model: Any, args: argparse.Namespace) -> None:
+    """Design matrix, box, weights, robust line and the residual table, from ``model.stats``."""
+    st = model.stats
+    lo, hi = model.box
+    print(f"design matrix: rank {st.rank} of {st.n_coefficients}, "
+          f"condition number {st.condition:.3g}")
+    print(f"box: lo [{', '.join(_fmt(v) for v in lo)}]  hi [{', '.join(_fmt(v) for v in hi)}]")
+    if st.weighted:
+        print(f"weights: {args.weights} (the residuals below are unweighted)")
+    if st.robust is not None:
+        what = ("down-weighted (beyond 2.5 sigma)" if st.robust == "huber"
+                else "rejected (beyond 7 sigma)")
+        print(f"robust ({st.robust}): {st.n_downweighted} of {st.n_samples} samples {what}, "
+              f"scale sigma {_fmt(st.robust_scale)}, {st.robust_iterations} "
+              f"reweighted refit{'' if st.robust_iterations == 1 else 's'}")
+    print(f"{'residual |truth - point|':<26}{'RMS':>11}{'max':>11}"
+          f"{'RMS x':>11}{'RMS y':>11}{'RMS z':>11}")
+    rows = (("before (measured)", st.rms_before_total, st.max_before_total, st.rms_before),
+            ("after (corrected)", st.rms_after_total, st.max_after_total, st.rms_after))
+    for label, r, m, a in rows:
+        print(f"  {label:<24}{_fmt(r):>11}{_fmt(m):>11}"
+              + "".join(f"{_fmt(v):>11}" for v in a))
+
+
+def _report_selection(model: Any, args: argparse.Namespace, t_fit: float) -> None:
+    """``--degree auto``: every degree's scores, and which one was kept and why."""
+    from .distortion import AUTO_TOLERANCE
+
+    st = model.stats
+    rows = model.selection or ()
+    degrees = [r.degree for r in rows]
+    print(f"fit: {st.n_samples} samples, {args.basis}, degree auto: degrees "
+          f"{min(degrees)}..{max(degrees)} by {st.folds}-fold cross-validation, fitted in "
+          f"{t_fit:.2f} s")
+
+    def num(v: float | None, spec: str = "") -> str:
+        return "-" if v is None else (format(v, spec) if spec else _fmt(v))
+
+    print(f"{'degree':>8}{'coefficients':>14}{'train RMS':>12}{'CV RMS':>12}{'condition':>12}"
+          "  note")
+    for r in rows:
+        mark = "  <- chosen" if r.degree == model.degree[0] else ""
+        print(f"{r.degree:>8}{r.n_coefficients:>14}{num(r.train_rms):>12}{num(r.cv_rms):>12}"
+              f"{num(r.condition, '.3g'):>12}  {r.note}{mark}".rstrip())
+    cv = {r.degree: float(r.cv_rms) for r in rows if r.cv_rms is not None}
+    best = min(cv, key=lambda d: cv[d])
+    chosen = next(r for r in rows if r.degree == model.degree[0])
+    pct = round((AUTO_TOLERANCE - 1) * 100)
+    head = f"chosen: degree {chosen.degree} ({chosen.n_coefficients} coefficients per axis): "
+    if chosen.degree == best:
+        print(head + f"the best CV RMS ({_fmt(cv[best])}); no smaller degree comes within "
+              f"{pct} % of it")
+    else:
+        print(head + f"the smallest degree whose CV RMS ({_fmt(cv[chosen.degree])}) is within "
+              f"{pct} % of the best ({_fmt(cv[best])}, degree {best})")
+
+
+def _overfit_advice(args: argparse.Namespace, options: dict[str, Any], n: int, cv: float,
+                    ratio: float) -> None:
+    """Warn about over-fitting, with the CV RMS of up to three lower degrees (fitted again,
+    streamed, with the same options and folds)."""
+    from .errors import FitError
+    from .io import fit_files
+
     lines = [f"warning: the {args.folds}-fold cross-validated RMS is {ratio:.1f} x the training "
              f"RMS: degree {args.degree} over-fits these {n} samples"]
     tried = []
@@ -316,18 +390,19 @@ def _overfit_advice(measured: np.ndarray, truth: np.ndarray, args: argparse.Name
         if n - math.ceil(n / args.folds) < need:
             continue
         try:
-            tried.append((cross_validate(measured, truth, d, basis=args.basis, box=box,
-                                         folds=args.folds), d))
-        except ValueError:  # a fold that does not determine the lower-degree model
+            m = fit_files(args.measured, args.truth, d, folds=args.folds,
+                          **{**options, "progress": False})
+        except FitError:  # the lower-degree model is not determined either
             continue
+        if m.stats is not None and m.stats.cv_rms is not None:
+            tried.append((m.stats.cv_rms, d))
     better = sorted(t for t in tried if t[0] < cv)
+    table = ", ".join(f"degree {d}: {_fmt(c)}" for c, d in sorted(tried, key=lambda t: -t[1]))
     if better:
         best_cv, best_d = better[0]
-        table = ", ".join(f"degree {d}: {_fmt(c)}" for c, d in sorted(tried, key=lambda t: -t[1]))
         lines.append(f"warning: by {args.folds}-fold CV, --degree {best_d} does better "
                      f"(CV RMS {_fmt(best_cv)} vs {_fmt(cv)}; {table})")
     else:
-        table = ", ".join(f"degree {d}: {_fmt(c)}" for c, d in sorted(tried, key=lambda t: -t[1]))
         lines.append("warning: no lower degree does better by CV"
                      + (f" ({table})" if table else "")
                      + "; more well-spread samples would make the fit more reliable")
@@ -588,22 +663,34 @@ def build_parser() -> argparse.ArgumentParser:
         "fit", help="fit a distortion correction from measured and true points",
         description="Fit a tensor-product correction mapping MEASURED points to TRUTH, print a "
         "fit report (residuals before/after, condition number, k-fold cross-validated RMS with "
-        "an over-fitting warning) and save the model.",
+        "an over-fitting warning) and save the model. The files are streamed in chunks (every "
+        "pass of the fit re-reads them), so they may be larger than memory.",
     )
     p.add_argument("measured", metavar="MEASURED", help="points as the sensor reported them")
     p.add_argument("truth", metavar="TRUTH", help="the same points' true positions, same order")
     p.add_argument("-o", "--output", metavar="MODEL", required=True,
                    help="model file to write (.npz)")
-    p.add_argument("--degree", type=_positive_int, default=5,
-                   help="degree per axis (default 5: 216 coefficients per axis)")
+    p.add_argument("--degree", type=_degree_arg, default=5,
+                   help="degree per axis (default 5: 216 coefficients per axis), or 'auto': "
+                   "degrees 1..8 by k-fold cross-validation, the smallest within 5 %% of the "
+                   "best")
     p.add_argument("--basis", choices=("bernstein", "bspline"), default="bernstein",
                    help="tensor basis (default bernstein)")
     p.add_argument("--margin", type=_nonneg_float, default=0.0,
                    help="grow the measured bounding box by this fraction per side (default 0)")
     p.add_argument("--folds", type=int, default=5,
                    help="k of the k-fold cross-validation (default 5; 0 skips it)")
+    p.add_argument("--weights", metavar="FILE",
+                   help="one weight per sample (1/sigma, >= 0): .npy of shape (n,) or text, "
+                   "one number per line")
+    p.add_argument("--robust", choices=("huber", "tukey"),
+                   help="resist outliers: iteratively reweighted least squares")
+    p.add_argument("--progress", action="store_true",
+                   help="a progress bar per pass over the files on stderr (default: only when "
+                   "stderr is a terminal)")
     p.add_argument("--plot", metavar="FILE.png",
-                   help="write residual histograms and error-vs-position plots (matplotlib)")
+                   help="write residual histograms and error-vs-position plots (matplotlib; "
+                   "reads every sample into memory)")
     p.set_defaults(func=_cmd_fit)
 
     p = sub.add_parser(

@@ -20,6 +20,7 @@ from plyfile import PlyData, PlyElement
 
 import clinterp
 from clinterp import cli
+from clinterp._calib import fold_of
 
 pytestmark = pytest.mark.kernel  # the commands run the OpenCL kernels (fit: correct() checks)
 
@@ -127,11 +128,14 @@ def test_fit_report_and_model(data: dict[str, Path], tmp_path: Path) -> None:
     m = re.search(r"4-fold cross-validated RMS: ([0-9.e+-]+) \(([0-9.]+) x", text)
     assert m, text
     cv = float(m.group(1))
-    # independent CV: the same folds, fitted with the library
-    perm = np.random.default_rng(0).permutation(400)
+    # the fit's own CV (folds by fold_of, as in fit_distortion), recomputed independently: each
+    # fold fitted with the library on the other folds' samples, same box
+    assert cv == pytest.approx(clinterp.fit_distortion(measured, truth, 3, folds=4).stats.cv_rms,
+                               rel=1e-3)
+    fold = fold_of(np.arange(400), 4)
     sq = 0.0
-    for test in np.array_split(perm, 4):
-        train = np.setdiff1d(perm, test)
+    for j in range(4):
+        test, train = fold == j, fold != j
         mm = clinterp.fit_distortion(measured[train], truth[train], 3, box=ref.box)
         sq += ((truth[test] - mm.correct(measured[test])) ** 2).sum()
     assert cv == pytest.approx(np.sqrt(sq / 400), rel=1e-3)
@@ -197,12 +201,100 @@ def test_fit_bspline(data: dict[str, Path], tmp_path: Path) -> None:
     assert "125 coefficients per axis" in r.stdout
 
 
+def _report_row(text: str, label: str) -> list[float]:
+    row = next(ln for ln in text.splitlines() if ln.strip().startswith(label))
+    return [float(v) for v in row.split(")")[1].split()]
+
+
+def test_fit_weights_and_robust(data: dict[str, Path], tmp_path: Path) -> None:
+    """--weights (.txt) and --robust huber: the model of fit_distortion with those options, the
+    report's numbers from its stats, and the robust line."""
+    measured = np.loadtxt(data["measured"], delimiter=",", skiprows=1)
+    truth = np.load(data["truth"]).copy()
+    truth[::40] += 25.0  # 10 outliers
+    np.save(tmp_path / "t.npy", truth)
+    w = np.linspace(0.5, 2.0, 400)
+    (tmp_path / "w.txt").write_text("".join(f"{v!r}\n" for v in w.tolist()))
+    out = tmp_path / "m.npz"
+    r = run("fit", data["measured"], tmp_path / "t.npy", "-o", out, "--degree", "2",
+            "--weights", tmp_path / "w.txt", "--robust", "huber", "--folds", "0")
+    assert r.returncode == 0, r.stderr
+    ref = clinterp.fit_distortion(measured, truth, 2, weights=w, robust="huber")
+    got = clinterp.load_model(out)
+    np.testing.assert_allclose(got.coefficients, ref.coefficients, rtol=0, atol=1e-9)
+    st = ref.stats
+    assert got.stats.weighted and got.stats.robust == "huber"
+    assert st.n_downweighted >= 10 and st.robust_iterations >= 1
+    text = r.stdout
+    assert f"weights: {tmp_path / 'w.txt'}" in text
+    expect = (f"robust (huber): {st.n_downweighted} of 400 samples down-weighted (beyond "
+              f"2.5 sigma), scale sigma {st.robust_scale:.4g}, {st.robust_iterations} "
+              "reweighted refit")
+    assert expect in text, text
+    np.testing.assert_allclose(_report_row(text, "after"),
+                               [st.rms_after_total, st.max_after_total, *st.rms_after],
+                               rtol=1e-3)
+    assert "cross-validated" not in text
+    # a bad weights file: one line naming it, the row and the value
+    (tmp_path / "bad.txt").write_text("1\n" * 7 + "-1\n" + "1\n" * 392)
+    assert_user_error(run("fit", data["measured"], data["truth"], "-o", tmp_path / "x.npz",
+                          "--weights", tmp_path / "bad.txt"),
+                      r"weights file '.*bad.txt': row 7 \(line 8\) has weight -1.0")
+    assert_user_error(run("fit", data["measured"], data["truth"], "-o", tmp_path / "x.npz",
+                          "--weights", tmp_path / "none.npy"),
+                      r"--weights '.*none.npy' does not exist")
+    assert not (tmp_path / "x.npz").exists()
+
+
+def test_fit_degree_auto(data: dict[str, Path], tmp_path: Path) -> None:
+    r = run("fit", data["measured"], data["truth"], "-o", tmp_path / "a.npz", "--degree", "auto",
+            "--folds", "4", "--progress")
+    assert r.returncode == 0, r.stderr
+    measured = np.loadtxt(data["measured"], delimiter=",", skiprows=1)
+    truth = np.load(data["truth"])
+    ref = clinterp.fit_distortion(measured, truth, "auto", folds=4)
+    got = clinterp.load_model(tmp_path / "a.npz")
+    assert got.degree == ref.degree
+    np.testing.assert_allclose(got.coefficients, ref.coefficients, rtol=0, atol=1e-9)
+    text = r.stdout
+    lines = text.splitlines()
+    assert "degree auto: degrees 1..8 by 4-fold cross-validation" in lines[0]
+    head = next(i for i, ln in enumerate(lines) if ln.split()[:2] == ["degree", "coefficients"])
+    assert lines[head].split() == ["degree", "coefficients", "train", "RMS", "CV", "RMS",
+                                   "condition", "note"]
+    for row, score in zip(lines[head + 1 : head + 9], ref.selection):
+        f = row.split()
+        assert int(f[0]) == score.degree and int(f[1]) == score.n_coefficients
+        if score.cv_rms is None:
+            assert f[2:5] == ["-", "-", "-"] and score.note in row
+        else:
+            np.testing.assert_allclose([float(v) for v in f[2:5]],
+                                       [score.train_rms, score.cv_rms, score.condition],
+                                       rtol=2e-3)
+        assert row.endswith("<- chosen") == (score.degree == ref.degree[0])
+    scored = [s for s in ref.selection if s.cv_rms is not None]
+    best = min(scored, key=lambda s: s.cv_rms)
+    chosen = lines[head + 9]
+    assert chosen.startswith(f"chosen: degree {ref.degree[0]} ")
+    if best.degree == ref.degree[0]:
+        assert "the best CV RMS" in chosen
+    else:
+        assert (f"within 5 % of the best ({best.cv_rms:.4g}, degree {best.degree})"
+                in chosen), chosen
+    assert f"4-fold cross-validated RMS: {ref.stats.cv_rms:.4g}" in text
+    assert "over-fits" not in r.stderr
+    assert "scan (pass 1)" in r.stderr  # --progress: the bars on stderr
+    r = run("fit", data["measured"], data["truth"], "-o", tmp_path / "a.npz", "--degree", "best")
+    assert r.returncode == 2 and "expected a positive integer or 'auto', got 'best'" in r.stderr
+
+
 def test_fit_bad_input(data: dict[str, Path], tmp_path: Path) -> None:
     truth = np.load(data["truth"])
     out = tmp_path / "m.npz"
     np.save(tmp_path / "short.npy", truth[:399])
     assert_user_error(run("fit", data["measured"], tmp_path / "short.npy", "-o", out),
-                      r"^clinterp fit: error: MEASURED has 400 points but TRUTH has 399")
+                      r"^clinterp fit: error: measured file '.*measured.csv' has 400 points but "
+                      r"truth file '.*short.npy' has 399")
     assert_user_error(run("fit", data["measured"], data["truth"], "-o", out, "--degree", "7"),
                       r"too few samples for degree 7 \(bernstein\): 400 samples, but the model "
                       r"has 512 coefficients per axis")

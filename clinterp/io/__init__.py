@@ -18,6 +18,9 @@ Coordinates reach the model in their stored precision: float32 ``.npy``/``.ply``
 corrected in float32 (float32 in, float32 out, as everywhere in clinterp); everything else in
 float64.
 
+:func:`fit_files` fits a distortion model to measured/truth point files larger than memory
+(:mod:`clinterp.io.fit`: every pass of the fit re-reads them in chunks).
+
 :func:`correct_file` streams one file through a model in a three-stage pipeline
 (:mod:`clinterp.io.pipeline`, with its memory bound); :func:`correct_files` corrects many files
 in worker processes (:mod:`clinterp.io.batch`).
@@ -36,6 +39,7 @@ from ._base import (
     file_format,
 )
 from .batch import FileOutcome, correct_files
+from .fit import fit_files
 from .las import NEW_LAS_SCALE
 from .pipeline import CorrectionResult, correct_file, open_cloud, read_points, write_points
 
@@ -53,6 +57,7 @@ __all__ = [
     "correct_file",
     "correct_files",
     "file_format",
+    "fit_files",
     "open_cloud",
     "read_points",
     "write_points",
