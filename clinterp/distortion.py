@@ -1042,8 +1042,11 @@ def _fit_model(source: Any, n: int, basis: str, deg: tuple[int, int, int], lo: n
         knots = tuple(uniform_clamped_knots(float(lo[a]), float(hi[a]), deg[a], nk[a])
                       for a in range(3))
     def displacement() -> Any:
+        # in pieces: truth - measured of a whole array would be a copy of its size
         for mb, tb, wb in source():
-            yield mb, tb - mb, wb
+            for i in range(0, len(mb), 1 << 16):
+                j = i + (1 << 16)
+                yield mb[i:j], tb[i:j] - mb[i:j], None if wb is None else wb[i:j]
 
     res = _calib.fit(displacement, n, _calib.Design(basis, deg, lo, hi, knots), 3,
                      robust=robust, folds=folds, what=f"distortion fit ({basis}, degree {deg})",
