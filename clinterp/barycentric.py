@@ -104,7 +104,7 @@ def barycentric_coordinates_cl(
         outputs=[((n + 1,), dt)],
         consts=[w, c],
         chunk=_chunk(chunk, n + 1),
-        local_size=_LOCAL_SIZE,
+        local_size=rt.local_size(_LOCAL_SIZE),
         stats=stats,
     )
     return lam.reshape(*p.shape[:-1], n + 1)
@@ -166,7 +166,7 @@ def barycentric_interpolate_cl(
         outputs=[((vsize,), dt)],
         consts=[w, c, np.ascontiguousarray(a.reshape(n + 1, vsize))],
         chunk=_chunk(chunk, max(n, vsize)),
-        local_size=_LOCAL_SIZE,
+        local_size=rt.local_size(_LOCAL_SIZE),
         stats=stats,
     )
     return out.reshape(p.shape[:-1] + vshape)
@@ -209,7 +209,7 @@ def barycentric_coordinates(
     -----
     float32: coordinate ``r`` within ``((n + 3) / 2 + 1) * eps32 * S_r`` of the float64 one,
     ``S_r = sum_j |W_rj| |q_j|`` (``W`` the inverse of the centred system, ``q = (p - c, 1)``);
-    tests/_tol.py "barycentric_coords".
+    clinterp.bounds "barycentric_coords".
 
     Examples
     --------
@@ -254,7 +254,7 @@ def barycentric_interpolate(
     Notes
     -----
     float32: within ``(n + 3) * eps32 * max sum_r S_r |A_r|`` of the float64 interpolation
-    (``S_r`` as in :func:`barycentric_coordinates`); tests/_tol.py "barycentric_interp".
+    (``S_r`` as in :func:`barycentric_coordinates`); clinterp.bounds "barycentric_interp".
     """
     if check_backend(backend) == "numpy":
         if chunk is not None:

@@ -87,7 +87,7 @@ def bezier_evaluate_cl(
 
     Notes
     -----
-    Accuracy (tests/_tol.py ``"bezier"``), against the float64 value at the same inputs, with
+    Accuracy (clinterp.bounds ``"bezier"``), against the float64 value at the same inputs, with
     ``N`` the degree of the evaluated polynomial (``degree - nu``) and ``max|c|`` the largest
     ``|control point|`` of it (for ``nu > 0``, of the hodograph):
     float32: ``|error| <= (1.5 * N + 1) * eps32 * max|c|`` for ``x`` in [0, 1], times
@@ -121,7 +121,7 @@ def _evaluate_cl(
         return np.zeros((*x.shape, *vshape), dtype=dt)
     rt = engine.get_runtime(device)
     rt.check_dtype(dt)
-    vw = _lanes(dt)
+    vw = _lanes(dt) if rt.variant == "lanes" else 1
     prog = rt.program("bezier", dt, {"N": degree, "DIM": dim, "VW": vw})
     (out,) = engine.launch(
         rt,
@@ -236,7 +236,7 @@ class Bezier:
 
         Notes
         -----
-        Accuracy (tests/_tol.py ``"bezier"``), against the float64 value at the same inputs,
+        Accuracy (clinterp.bounds ``"bezier"``), against the float64 value at the same inputs,
         with ``N = max(degree - nu, 0)`` and ``max|c|`` over the evaluated control points (the
         hodograph's for ``nu > 0``): float32: ``|error| <= (1.5 * N + 1) * eps32 * max|c|``
         for ``x`` in [0, 1] (a cubic: ``5.5 * eps32 * max|c|``), times ``(|x| + |1 - x|)**N``

@@ -194,7 +194,7 @@ def bspline_evaluate_cl(
 
     Notes
     -----
-    Accuracy (tests/_tol.py ``"bspline"`` and ``"bspline_knot_pairs"``), for ``x`` in the base
+    Accuracy (clinterp.bounds ``"bspline"`` and ``"bspline_knot_pairs"``), for ``x`` in the base
     interval ``[t_k, t_n]``, against the float64 value at the same (float32) inputs, with
     ``kd = k - nu`` and ``M`` the largest ``|coefficient|`` of the evaluated spline (for
     ``nu > 0``, of the derivative's float64 coefficients):
@@ -228,7 +228,8 @@ def bspline_evaluate_cl(
         if stats is not None:
             stats.update(kernel_s=0.0, chunks=0, chunk=0)
         return np.zeros(x.shape + vshape, dtype=dt)
-    defines = {"K": kd, "DIM": dim, "PPI": _PPI[dt.itemsize] if rt.is_cpu else 1}
+    defines = {"K": kd, "DIM": dim,
+               "PPI": _PPI[dt.itemsize] if rt.variant == "lanes" else 1}
     if dt == np.float64:
         tr = np.ascontiguousarray(td)
         tv, knots = tr, [tr]
@@ -270,7 +271,7 @@ def bspline_evaluate_cl(
         ],
         chunk=chunk,
         points_per_item=ppi,
-        local_size=_LOCAL_SIZE,
+        local_size=rt.local_size(_LOCAL_SIZE),
         stats=stats,
     )
     if not extrapolate and dt != np.float64:
@@ -416,7 +417,7 @@ class BSpline:
         Notes
         -----
         Accuracy on the base interval ``[t_k, t_n]``, against the float64 value at the same
-        float32 inputs (tests/_tol.py ``"bspline_knot_pairs"``; ``kd = k - nu``, ``max|c|`` of
+        float32 inputs (clinterp.bounds ``"bspline_knot_pairs"``; ``kd = k - nu``, ``max|c|`` of
         the evaluated spline, i.e. of the derivative's coefficients for ``nu > 0``):
 
         float32: ``|error| <= N * eps32 * max|c|``, ``N = kd * (7.5 + 4 * eps32 * R) + 1.5``

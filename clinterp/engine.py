@@ -27,6 +27,7 @@ from .errors import DeviceCapabilityError, KernelBuildError, NoOpenCLError
 
 __all__ = [
     "OUTSIDE_CODES",
+    "VARIANTS",
     "DeviceInfo",
     "Runtime",
     "default_chunk",
@@ -223,6 +224,10 @@ class Runtime:
         self.is_cpu = bool(device.type & cl.device_type.CPU)
         #: wrap host arrays in USE_HOST_PTR buffers instead of copying (CPU devices)
         self.zero_copy = self.is_cpu
+        #: kernel layout: "lanes" (several points per work-item in vector lanes: CPUs, whose
+        #: compilers map them to SIMD registers) or "scalar" (one point per work-item, larger
+        #: work-groups: GPUs). ``CLINTERP_VARIANT`` = lanes | scalar overrides the device type.
+        self.variant = _variant_for(self.is_cpu)
         self.fp64 = _has_fp64(device)
         self.max_alloc = int(device.max_mem_alloc_size)
         self.max_work_group = int(device.max_work_group_size)
@@ -230,6 +235,31 @@ class Runtime:
         self._lock = threading.Lock()
         # kernel objects hold their arguments, so each thread gets its own
         self._kernels = threading.local()
+
+    def lanes(self, dtype: Any) -> int:
+        """Points per work-item of the vectorised kernels: one SIMD register of ``dtype`` on the
+        "lanes" variant (16 float32, 8 float64: AVX-512), 1 on "scalar"."""
+        if self.variant == "scalar":
+            return 1
+        return 16 if np.dtype(dtype) == np.float32 else 8
+
+    def local_size(self, lanes_default: int) -> int:
+        """Work-group size: the module's tuned CPU value on "lanes", 64 work-items (two
+        warps / one wavefront) bounded by the device's limit on "scalar"."""
+        if self.variant == "scalar":
+            return max(1, min(64, self.max_work_group))
+        return lanes_default
+
+    def with_variant(self, variant: str) -> Runtime:
+        """A runtime on the same device, context and queue with the other kernel layout (tests,
+        :mod:`clinterp.selfcheck`: the GPU layout runs on a CPU too)."""
+        if variant not in VARIANTS:
+            raise ValueError(f"variant must be one of {VARIANTS}, got {variant!r}")
+        if variant == self.variant:
+            return self
+        other = Runtime(self.device, self.context, self.queue)
+        other.variant = variant
+        return other
 
     def kernel(self, program: Any, name: str) -> Any:
         """The kernel ``name`` of ``program``, created once per thread (pyopencl generates an
@@ -325,6 +355,19 @@ def kernel_source(source: str) -> str:
         raise FileNotFoundError(f"no kernel file {path}")
     common = (d / "common.h").read_text()
     return f"{common}\n#line 1 \"{source}.cl\"\n{path.read_text()}"
+
+
+#: kernel layouts (:attr:`Runtime.variant`)
+VARIANTS = ("lanes", "scalar")
+
+
+def _variant_for(is_cpu: bool) -> str:
+    env = os.environ.get("CLINTERP_VARIANT", "").strip().lower()
+    if env in ("", "auto"):
+        return "lanes" if is_cpu else "scalar"
+    if env not in VARIANTS:
+        raise ValueError(f"CLINTERP_VARIANT must be one of {VARIANTS} or 'auto', got {env!r}")
+    return env
 
 
 _RUNTIMES: dict[int, Runtime] = {}

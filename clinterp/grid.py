@@ -158,8 +158,8 @@ def _run(
     code = engine.OUTSIDE_CODES["extrapolate" if outside == "raise" else outside]
     defines = {"N": prep.ndim, "V": prep.vsize, "UNI": prep.uni_mask, "OUTSIDE": code,
                "BSTEPS": prep.bsteps}
-    kernel, ppi, local = "grid_eval", 1, _LOCAL_SIZE
-    if lanes and rt.is_cpu:
+    kernel, ppi, local = "grid_eval", 1, rt.local_size(_LOCAL_SIZE)
+    if lanes and rt.variant == "lanes":
         prog = rt.program("grid", prep.dtype, {**defines, "LANES16": 1})
         name, lanes_ppi = _LANE_KERNELS[prep.dtype]
         if name in _kernel_names(prog):
@@ -483,7 +483,7 @@ class GridInterpolator:
         -----
         float32: within ``(5 N + 1) * T**N * eps32 * max|values|`` of the float64 interpolation
         at the same float32 inputs (``T = max(|t| + |1 - t|)`` over the cell coordinates ``t``:
-        1 inside the grid, larger when extrapolating); derived and tested in ``tests/_tol.py``
+        1 inside the grid, larger when extrapolating); derived and tested in :mod:`clinterp.bounds`
         ("grid_linear").
         """
         rule = check_outside(outside if outside is not None else self.outside)

@@ -215,7 +215,7 @@ def _bernstein_cl(
         outside = "extrapolate"
     count = stats is not None
     n = xf.shape[0]
-    lanes = 8 if dtype == np.float64 else 16
+    lanes = rt.lanes(dtype)
     if stats is not None:
         stats.update(kernel_s=0.0, chunks=0, chunk=0, n_outside=0)
     shape = (*x.shape[:-1], *vshape)
@@ -232,7 +232,8 @@ def _bernstein_cl(
     # the Jacobian kernel does about twice the multiply-adds per coefficient and component
     groups = [(0, nv)] if disp else _value_groups(nv, cf.shape[0] * (2 if jac else 1))
     for g, (v0, v1) in enumerate(groups):
-        defines = {"KIND": 0, "NDIM": ndim, "NV": v1 - v0, "DISP": int(disp), "JAC": int(jac)}
+        defines = {"KIND": 0, "NDIM": ndim, "NV": v1 - v0, "DISP": int(disp), "JAC": int(jac),
+                   "LANES": lanes}
         for a, d in enumerate(degrees):
             defines[f"D{a}"] = d
         prog = rt.program("tensor", dtype, defines)
@@ -247,7 +248,8 @@ def _bernstein_cl(
             consts=[np.ascontiguousarray(cf[:, v0:v1]).reshape(-1), box],
             scalars=[np.int32(engine.OUTSIDE_CODES[outside]), np.int32(count and g == 0),
                      np.int32(clamp_point)],
-            chunk=chunk, points_per_item=lanes, local_size=_LOCAL_SIZE, stats=part_stats,
+            chunk=chunk, points_per_item=lanes, local_size=rt.local_size(_LOCAL_SIZE),
+            stats=part_stats,
         )
         _merge_stats(stats, part_stats)
         if count and g == 0:
@@ -318,7 +320,7 @@ def tensor_bernstein_records_cl(
     dtype = np.dtype(np.float64)
     rt.check_dtype(dtype)
     defines = {"KIND": 2, "NDIM": 3, "NV": 3, "D0": degrees[0], "D1": degrees[1],
-               "D2": degrees[2], "DISP": int(bool(displacement))}
+               "D2": degrees[2], "DISP": int(bool(displacement)), "LANES": rt.lanes(dtype)}
     box = (displacement_box(lo, hi, dtype) if displacement
            else np.concatenate([lo, hi]).astype(np.float64))
     prog = rt.program("tensor", dtype, defines)
@@ -330,7 +332,8 @@ def tensor_bernstein_records_cl(
                 box, conv],
         scalars=[np.int32(engine.OUTSIDE_CODES[outside]), np.int32(1),
                  np.int32(bool(clamp_point)), np.int32(L)],
-        chunk=chunk, points_per_item=8, local_size=_LOCAL_SIZE, stats=stats,
+        chunk=chunk, points_per_item=defines["LANES"], local_size=rt.local_size(_LOCAL_SIZE),
+        stats=stats,
     )
     if n == 0:
         return flags, np.full(3, 2**31 - 1, np.int64), np.full(3, -(2**31), np.int64)
@@ -456,8 +459,8 @@ def _bspline_cl(
             rt, prog, "tensor_bspline", n=xf.shape[0], inputs=[xf],
             outputs=outputs,
             consts=[np.ascontiguousarray(cf[:, v0:v1]).reshape(-1), *knot_tables, meta],
-            scalars=[np.int32(bool(extrapolate))], chunk=chunk, local_size=_LOCAL_SIZE,
-            stats=part_stats,
+            scalars=[np.int32(bool(extrapolate))], chunk=chunk,
+            local_size=rt.local_size(_LOCAL_SIZE), stats=part_stats,
         )
         _merge_stats(stats, part_stats)
         parts.append(res[0])
@@ -657,7 +660,7 @@ class TensorBernstein:
         -----
         float32 partials are within about ``GROWTH * eps32 * max|c'|`` of the float64 ones,
         ``c'`` the derivative coefficients ``d (c_{k+1} - c_k) / (hi - lo)``, with the growth
-        constant of the values (``tests/_tol.py``, "tensor_bernstein").
+        constant of the values (:mod:`clinterp.bounds`, "tensor_bernstein").
         """
         backend = check_backend(backend if backend is not None else self.backend)
         device = device if device is not None else self.device
@@ -719,7 +722,7 @@ class TensorBernstein:
         float32: within ``GROWTH * eps32 * S`` of the float64 evaluation at the same float32
         points and coefficients, ``GROWTH = (dsum (13 + 4R) + N) / 2 + 1`` (``dsum`` the sum of
         the degrees, ``R = max(|lo|, |hi|) / (hi - lo)`` from rounding the box, ``S = max|c|``
-        inside the box): derived and tested in ``tests/_tol.py`` ("tensor_bernstein"). For a
+        inside the box): derived in :mod:`clinterp.bounds` ("tensor_bernstein") and tested. For a
         correction field at large coordinates use :class:`~clinterp.DistortionModel`, which
         evaluates a displacement in the box's frame and is exact to an ulp.
         """
@@ -931,7 +934,7 @@ class TensorBSpline:
         knots, coefficients and points, ``GROWTH = (ksum (4 + 4 rho) + N) / 2 + 1`` (``ksum`` the
         sum of the degrees, ``rho = 1 + (distance outside the base interval) / (smallest knot
         span)``, 1 inside), ``S = max|c|`` (times the growth of the bases when extrapolating);
-        tests/_tol.py "tensor_bspline". For a derivative, ``S`` is ``max|c|`` of the derivative
+        clinterp.bounds "tensor_bspline". For a derivative, ``S`` is ``max|c|`` of the derivative
         spline (:meth:`derivative`).
         """
         backend = check_backend(backend if backend is not None else self.backend)

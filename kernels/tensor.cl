@@ -74,22 +74,35 @@
 #endif
 #endif
 
-#if REAL_IS_DOUBLE
+#if LANES == 1
+/* one point per work-item (GPUs: no vector lanes, fewer registers): scalars throughout;
+ * comparisons give int 0/1, which the masks below use the same way */
+typedef real_t vec_t;
+typedef int mask_t;
+#define VLOAD(i, p) ((p)[i])
+#define VSTORE(v, i, p) ((p)[i] = (v))
+#elif REAL_IS_DOUBLE
 typedef CAT(double, LANES) vec_t;
 typedef CAT(long, LANES) mask_t;
 #else
 typedef CAT(float, LANES) vec_t;
 typedef CAT(int, LANES) mask_t;
 #endif
+#if LANES != 1
 #define VLOAD CAT(vload, LANES)
 #define VSTORE CAT(vstore, LANES)
+#endif
 /* PoCL 3.0 compiles vloadN/vstoreN to out-of-line calls; the user's arrays are only element-
  * aligned, and a packed struct gives one unaligned vector access instead (see bezier.cl). */
 typedef struct __attribute__((packed)) {
     vec_t v;
 } vec_packed_t;
 #define GLOAD(i, p) (((global const vec_packed_t *)(p))[i].v)
+#if LANES == 1
+#define CONVERT_FLAG(m) ((uchar)(m))
+#else
 #define CONVERT_FLAG CAT(convert_uchar, LANES)
+#endif
 #define UNROLL _Pragma("unroll")
 /* acc = a*b for the first term (i == 0, a constant after unrolling), else acc + a*b (FMA) */
 #define ACC(acc, i, a, b) acc = (i) == 0 ? (a) * (b) : (acc) + (a) * (b)
@@ -120,6 +133,8 @@ typedef struct __attribute__((packed)) {
                                      : ((l) == 10 ? (v).sa : (v).sb))                        \
                          : ((l) < 14 ? ((l) == 12 ? (v).sc : (v).sd)                         \
                                      : ((l) == 14 ? (v).se : (v).sf))))
+#elif LANES == 1
+#define LANE(v, l) (v)
 #elif LANES == 8
 #define DEINTERLEAVE3(r0, r1, r2, X, Y, Z)   \
     X = (vec_t)(r0.s036, r1.s147, r2.s25);   \
@@ -134,7 +149,7 @@ typedef struct __attribute__((packed)) {
     ((l) < 4 ? ((l) < 2 ? ((l) == 0 ? (v).s0 : (v).s1) : ((l) == 2 ? (v).s2 : (v).s3))      \
              : ((l) < 6 ? ((l) == 4 ? (v).s4 : (v).s5) : ((l) == 6 ? (v).s6 : (v).s7)))
 #else
-#error "LANES must be 8 or 16"
+#error "LANES must be 1, 8 or 16"
 #endif
 
 /* b[0..D] = Bernstein basis of degree D at u (vector lanes), triangular recurrence
@@ -313,7 +328,9 @@ kernel void tensor_bernstein_records(const int n, global uchar *restrict rec,
     if (full) {
         /* LANES consecutive rows (x_0..x_{N-1}) are LANES*NDIM contiguous values */
         global const real_t *xb = x + base * NDIM;
-#if NDIM == 1
+#if LANES == 1
+        for (int a = 0; a < NDIM; ++a) xs[a] = xb[a];
+#elif NDIM == 1
         xs[0] = GLOAD(0, xb);
 #elif NDIM == 2
         const vec_t r0 = GLOAD(0, xb), r1 = GLOAD(1, xb);

@@ -279,7 +279,8 @@ def test_lane_kernel_equals_scalar_kernel(ndim: int, vshape: tuple, outside: str
     info = Path("/proc/cpuinfo")
     avx512 = info.exists() and "avx512f" in info.read_text()
     rt = engine.get_runtime()
-    if rt.is_cpu and avx512 and "portable computing language" in rt.name.lower():
+    if (rt.variant == "lanes" and avx512
+            and "portable computing language" in rt.name.lower()):
         assert st_["kernel"] == "grid_eval16"  # PoCL on this CPU takes the lane kernel
 
 
@@ -304,7 +305,8 @@ def test_float64_lane_kernel_equals_scalar_kernel(ndim: int, vshape: tuple, outs
     info = Path("/proc/cpuinfo")
     avx512 = info.exists() and "avx512f" in info.read_text()
     rt = engine.get_runtime()
-    if rt.is_cpu and avx512 and "portable computing language" in rt.name.lower():
+    if (rt.variant == "lanes" and avx512
+            and "portable computing language" in rt.name.lower()):
         assert st_["kernel"] == "grid_eval8"
 
 
