@@ -14,6 +14,7 @@ them.
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -118,7 +119,19 @@ GROWTH["tensor_bspline_pairs"] = lambda ndim, ksum, ratio, R: (
 GROWTH["tensor_bspline"] = lambda ndim, ksum, ratio: 0.5 * (ksum * (4 + 4 * ratio) + ndim) + 1
 
 
-def bound(kind: str, dtype: object, scale: float, **params: float) -> float:
-    """Absolute error bound for algorithm ``kind`` in ``dtype`` at magnitude ``scale``."""
+def bound(kind: str, dtype: Any, scale: float, **params: float) -> float:
+    """Absolute error bound for algorithm ``kind`` in ``dtype`` at magnitude ``scale``.
+
+    Parameters
+    ----------
+    kind : str
+        A key of :data:`GROWTH`.
+    dtype : dtype
+        float32 or float64.
+    scale : float
+        The magnitude the entry's derivation names (for most, ``max|c|``).
+    **params
+        The growth constant's parameters (degree, dimensions, ratios).
+    """
     g = GROWTH[kind](**params)
     return g * EPS[np.dtype(dtype)] * max(float(scale), np.finfo(np.float64).tiny)
