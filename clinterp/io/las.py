@@ -130,12 +130,20 @@ def _fail(path: Path, why: str) -> ValueError:
 def parse_layout(path: Path) -> LasLayout:
     """Parse the header, VLRs and EVLRs of a LAS/LAZ file, checking every offset and size.
 
+    Every count and offset in the header is checked against the file's size before anything is
+    read by it (the number of VLRs against the room before the point data, the number of EVLRs
+    against the room after the first, the point records against the file and against what the
+    header places after them, a LAZ file's chunk table against its compressed data), so a
+    damaged header fails at once with the field it got wrong.
+
     Raises
     ------
     ValueError
-        Not a LAS file, a header or record running past the end of the file, an unknown point
-        format, a record length too short for it, a LAZ file without its LASzip VLR, truncated
-        point records.
+        Not a LAS file, a header or record running past the end of the file, counts that
+        cannot fit it, an unknown point format, a record length too short for it, scales that
+        overflow float64, a LAZ file without its LASzip VLR or whose LASzip VLR or chunk table
+        disagree with the header, truncated point records ("truncated LAS file", with the
+        counts).
     """
     size = path.stat().st_size
     with open(path, "rb") as f:
@@ -172,8 +180,17 @@ def parse_layout(path: Path) -> LasLayout:
         if not (np.isfinite(scales).all() and (scales != 0).all() and np.isfinite(offsets).all()):
             raise _fail(path, f"scales {scales.tolist()} / offsets {offsets.tolist()} must be "
                         "finite and the scales non-zero")
+        with np.errstate(over="ignore"):
+            reach = np.abs(scales) * 2.0**31 + np.abs(offsets)
+        if not np.isfinite(reach).all():  # X * scale + offset would overflow to infinity
+            raise _fail(path, f"scales {scales.tolist()} / offsets {offsets.tolist()} take "
+                        "int32 coordinates beyond the range of float64")
         if opd < hsize or opd > size:
             raise _fail(path, f"offset to point data {opd} outside [{hsize}, {size}]")
+        if nvlr * 54 > opd - hsize:  # every VLR has a 54-byte header
+            raise _fail(path, f"number of VLRs {nvlr}: the {opd - hsize} bytes between the "
+                        f"header and the point data (offset to point data {opd}) hold at most "
+                        f"{(opd - hsize) // 54}")
         vlrs, pos = _read_records(f, path, hsize, nvlr, "VLR", opd,
                                   "the start of the point data")
         layout = LasLayout(path, size, (major, minor), hsize, opd, pf, compressed, rlen, int(n),
@@ -185,10 +202,17 @@ def parse_layout(path: Path) -> LasLayout:
             f.seek(laz[0].data_start)
             layout.laszip = f.read(laz[0].size - 54)
         layout.copc = any(v.key == _COPC_INFO for v in vlrs)
+        # what the header places after the point records (EVLRs, waveform data packets)
+        follows = []
+        if minor >= 4 and nevlr and opd <= evlr_start <= size:
+            follows.append((int(evlr_start), "the first EVLR"))
+        if minor >= 3 and genc & 0x2 and opd <= wf <= size and not layout.external_waveform:
+            follows.append((int(wf), "the waveform data packets"))
+        follows.sort()
         if not compressed:
             layout.points_end = opd + layout.n_points * rlen
             if layout.points_end > size:
-                have = (size - opd) // rlen
+                have = (min([size] + [a for a, _ in follows]) - opd) // rlen
                 raise ValueError(
                     f"{path}: truncated LAS file: {size} bytes hold {have} of the "
                     f"{layout.n_points} point records the header announces"
@@ -199,18 +223,106 @@ def parse_layout(path: Path) -> LasLayout:
                                  f"its first EVLR at byte {evlr_start}")
             if evlr_start < opd:
                 raise _fail(path, f"first EVLR at {evlr_start}, before the point data at {opd}")
+            if nevlr * 60 > size - evlr_start:  # every EVLR has a 60-byte header
+                raise _fail(path, f"number of EVLRs {nevlr}: the {size - evlr_start} bytes "
+                            f"from the first EVLR (at byte {evlr_start}) to the end of the file "
+                            f"hold at most {(size - evlr_start) // 60}")
+        if not compressed:
+            # the records end where the first thing the header places after them starts: more
+            # records than fit there are the header's error, not EVLR or waveform bytes to read
+            # as points
+            for start, what in follows[:1]:
+                if layout.points_end > start:
+                    raise ValueError(
+                        f"{path}: truncated LAS file: the header announces "
+                        f"{layout.n_points} point records of {rlen} bytes from byte {opd}, "
+                        f"but {what} starts at byte {start}: room for {(start - opd) // rlen}"
+                    )
         if compressed:
             # the compressed stream ends where the first thing the header places after it starts
-            after = [size]
+            ends = [size]
             if minor >= 3 and wf and not layout.external_waveform and wf >= opd:
-                after.append(int(wf))
+                ends.append(int(wf))
             if minor >= 4 and nevlr:
-                after.append(int(evlr_start))
-            layout.points_end = min(after)
+                ends.append(int(evlr_start))
+            layout.points_end = min(ends)
+            _check_laz(f, layout)
         if minor >= 4:
             layout.evlrs, _ = _read_records(f, path, int(evlr_start), nevlr, "EVLR", size,
                                             "the end of the file")
     return layout
+
+
+def _check_laz(f: BinaryIO, lay: LasLayout) -> None:
+    """Check a LAZ file's LASzip VLR and chunk table against its header and size, before lazrs
+    sees them (lazrs panics on a record length its items do not match, and sizes its chunk
+    table by the count it reads).
+
+    Raises
+    ------
+    ValueError
+        Items of another size than the point records, a chunk size of 0, a chunk table outside
+        the compressed data or listing more chunks than it can hold, fewer points in the chunks
+        than the header announces ("truncated").
+    """
+    path, vlr = lay.path, lay.laszip
+    assert vlr is not None
+    if len(vlr) < 34:
+        raise _fail(path, f"LASzip VLR of {len(vlr)} bytes, shorter than its 34-byte header")
+    compressor = struct.unpack_from("<H", vlr, 0)[0]
+    (chunk_size,) = struct.unpack_from("<I", vlr, 12)
+    (n_items,) = struct.unpack_from("<H", vlr, 32)
+    if 34 + 6 * n_items > len(vlr):
+        raise _fail(path, f"LASzip VLR lists {n_items} items in {len(vlr)} bytes")
+    item_bytes = sum(struct.unpack_from("<H", vlr, 34 + 6 * i + 2)[0] for i in range(n_items))
+    if item_bytes != lay.record_length:
+        raise _fail(path, f"the LASzip VLR's items hold {item_bytes} bytes per point, the "
+                    f"header's point record length is {lay.record_length}")
+    if chunk_size == 0:
+        raise _fail(path, "LASzip VLR chunk size 0")
+    if compressor not in (2, 3) or lay.n_points == 0:  # 1: no chunks, no chunk table
+        return
+    opd, end = lay.offset_to_points, lay.points_end
+    if opd + 8 > end:
+        raise ValueError(f"{path}: truncated LAZ file: {end - opd} bytes of compressed data, "
+                         f"the header announces {lay.n_points} points")
+    f.seek(opd)
+    (table,) = struct.unpack("<q", f.read(8))
+    if table == -1:  # written by a writer that could not seek back: in the file's last 8 bytes
+        f.seek(lay.file_size - 8)
+        (table,) = struct.unpack("<q", f.read(8))
+    if not opd + 8 <= table <= lay.file_size - 8:
+        raise ValueError(f"{path}: truncated or corrupted LAZ file: its chunk table is at byte "
+                         f"{table}, outside the compressed data (bytes {opd + 8} to "
+                         f"{lay.file_size} of the file)")
+    f.seek(table)
+    _, n_chunks = struct.unpack("<II", f.read(8))
+    room = max(table - opd - 8, 0)  # every chunk takes at least a byte
+    if n_chunks == 0 or n_chunks > lay.n_points or n_chunks > room:
+        raise _fail(path, f"the LAZ chunk table lists {n_chunks} chunks for "
+                    f"{lay.n_points} points in {room} bytes of compressed data")
+    if chunk_size != 0xFFFFFFFF and lay.n_points > n_chunks * chunk_size:
+        raise ValueError(f"{path}: truncated LAZ file: the header announces {lay.n_points} "
+                         f"points, its chunk table lists {n_chunks} chunk(s) of {chunk_size}, "
+                         f"which hold at most {n_chunks * chunk_size}")
+
+
+def _variable_chunks(lay: LasLayout) -> bool:
+    """Whether a LAZ file's chunks are variable-sized (chunk size 0xFFFFFFFF, as in COPC)."""
+    assert lay.laszip is not None
+    return struct.unpack_from("<I", lay.laszip, 12)[0] == 0xFFFFFFFF
+
+
+def _lazrs(path: Path, what: str, fn: Any, *args: Any) -> Any:
+    """``fn(*args)``, a lazrs call on a file's data, with whatever damaged data makes lazrs
+    raise (its ``LazrsError``, ``OSError``, and the ``PanicException`` of a Rust panic, which
+    derives from ``BaseException``) as a ValueError naming the file."""
+    try:
+        return fn(*args)
+    except (KeyboardInterrupt, SystemExit, GeneratorExit):
+        raise
+    except BaseException as exc:
+        raise ValueError(f"{path}: {what} ({type(exc).__name__}: {exc})") from None
 
 
 def _read_records(f: BinaryIO, path: Path, pos: int, count: int, kind: str, limit: int,
@@ -302,16 +414,13 @@ class LasReader(CloudReader):
         lazrs = optional("lazrs")
         lay = self.layout
         assert lay.laszip is not None
-        vlr = lazrs.LazVlr(lay.laszip)
+        vlr = _lazrs(self.path, "unreadable LASzip VLR", lazrs.LazVlr, lay.laszip)
         cs = vlr.chunk_size()
         if not vlr.uses_variable_size_chunks():
             full, rest = divmod(lay.n_points, cs)
             return [cs] * full + ([rest] if rest else [])
         f.seek(lay.offset_to_points)
-        try:
-            table = lazrs.read_chunk_table(f, vlr)
-        except Exception as exc:  # lazrs raises its own LazrsError and OSError
-            raise _fail(self.path, f"unreadable LAZ chunk table: {exc}") from None
+        table = _lazrs(self.path, "unreadable LAZ chunk table", lazrs.read_chunk_table, f, vlr)
         if table is None:
             raise _fail(self.path, "variable-sized LAZ chunks without a chunk table")
         counts = [int(c[0]) for c in table]
@@ -327,11 +436,18 @@ class LasReader(CloudReader):
         with open(self.path, "rb") as f:
             counts = self.laz_chunk_counts(f)
             f.seek(lay.offset_to_points)
-            cls = lazrs.ParLasZipDecompressor if self.parallel else lazrs.LasZipDecompressor
-            try:
-                dec = cls(f, lay.laszip)
-            except Exception as exc:
-                raise _fail(self.path, f"LAZ stream: {exc}") from None
+            # one chunk has nothing to share among cores, and lazrs's parallel decompressor
+            # allocates a whole chunk size of records per chunk: 5 GB for a (damaged) chunk
+            # size of 1.7e8 over 150 points, 3.5 s, where the serial one takes 2 ms
+            par = self.parallel and len(counts) > 1
+            cls = lazrs.ParLasZipDecompressor if par else lazrs.LasZipDecompressor
+            dec = _lazrs(self.path, "unreadable LAZ point stream", cls, f, lay.laszip)
+            if not par and not _variable_chunks(lay):
+                # the serial decoder takes any number of points per call: pieces of at most
+                # `size`, so a chunk that claims more points than memory holds runs out of data
+                # rather than of memory (the writer cuts fixed-size chunks where they were)
+                full, rest = divmod(lay.n_points, size)
+                counts = [size] * full + ([rest] if rest else [])
             start = i = 0
             while i < len(counts):
                 group = [counts[i]]
@@ -341,11 +457,9 @@ class LasReader(CloudReader):
                     i += 1
                 m = sum(group)
                 buf = np.empty(m * L, np.uint8)
-                try:
-                    dec.decompress_many(buf.data)
-                except Exception as exc:
-                    raise ValueError(f"{self.path}: corrupted or truncated LAZ data in the "
-                                     f"points {start}..{start + m - 1}: {exc}") from None
+                _lazrs(self.path, f"truncated or corrupted LAZ file: decoding its points "
+                       f"{start}..{start + m - 1} of the {lay.n_points} the header announces "
+                       "failed", dec.decompress_many, buf.data)
                 yield Chunk(start, None, LasRaw(buf, group), decode=partial(self._decode, buf))
                 start += m
 
@@ -495,11 +609,16 @@ class LasPassWriter(Writer):
             assert self.offset_to_points == src.offset_to_points
         if self.compress:
             assert lazrs is not None
-            cls = lazrs.ParLasZipCompressor if parallel else lazrs.LasZipCompressor
             vlr = lazrs.LazVlr(laszip)
             # fixed-size chunks: compress_many cuts them where the input had them (every
             # chunk_size points); variable-sized ones keep the input's counts per chunk
             self.variable = bool(vlr.uses_variable_size_chunks())
+            # lazrs's parallel compressor reserves a chunk size of records up front (it aborted
+            # the process on a damaged chunk size of 7.4e8, 26 GB); one chunk has nothing to
+            # share among cores anyway, and the serial codec writes the same bytes
+            one_chunk = not self.variable and vlr.chunk_size() >= src.n_points
+            par = parallel and not one_chunk
+            cls = lazrs.ParLasZipCompressor if par else lazrs.LasZipCompressor
             self.compressor = cls(self.f, vlr)
         if src.external_waveform:
             wdp = src.path.with_suffix(".wdp")

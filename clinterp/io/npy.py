@@ -10,6 +10,7 @@ order one chunk at a time.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any, BinaryIO
@@ -21,6 +22,52 @@ from ._base import DEFAULT_FILE_CHUNK, Chunk, CloudReader, Writer, open_output
 __all__ = ["NpyReader", "NpyWriter"]
 
 
+_MAGIC = b"\x93NUMPY"
+
+
+def _check_npy(path: Path) -> None:
+    """Check the magic string and, for version 1.0/2.0 headers, that the file holds the data
+    its header announces (``np.load`` says ``EOFError`` for an empty file and ``mmap length is
+    greater than file size`` for a short one, neither naming the file).
+
+    Raises
+    ------
+    ValueError
+        Empty file, no ``.npy`` magic string, an unreadable header, truncated data.
+    """
+    size = path.stat().st_size
+    if size == 0:
+        raise ValueError(f"{path}: empty file (0 bytes), expected a .npy array")
+    with open(path, "rb") as f:
+        if f.read(len(_MAGIC)) != _MAGIC:
+            raise ValueError(f"{path}: not a .npy file (it does not start with the "
+                             "\\x93NUMPY magic string)")
+        f.seek(0)
+        try:
+            version = np.lib.format.read_magic(f)
+            read = {(1, 0): np.lib.format.read_array_header_1_0,
+                    (2, 0): np.lib.format.read_array_header_2_0}.get(version)
+            if read is None:  # 3.0 (utf-8 header): np.load checks it
+                return
+            shape, _, dtype = read(f)
+        except Exception as exc:  # numpy's parse of a damaged header: ValueError, EOFError,
+            # SyntaxError, tokenize.TokenError, ...
+            raise ValueError(f"{path}: not a readable .npy array (bad header: "
+                             f"{type(exc).__name__}: {exc})") from None
+        offset = f.tell()
+    if dtype.hasobject:
+        return  # refused by np.load (allow_pickle=False) and then by the dtype check
+    need = offset + math.prod(shape) * dtype.itemsize
+    if size < need:
+        row = math.prod(shape[1:]) * dtype.itemsize
+        have = (size - offset) // row if row else 0
+        rows = shape[0] if shape else 1
+        raise ValueError(
+            f"{path}: truncated .npy file: {size} bytes hold {have} of the {rows} rows its "
+            f"header announces (shape {tuple(shape)}, {dtype}: {need} bytes needed)"
+        )
+
+
 class NpyReader(CloudReader):
     """Reader of ``.npy`` files (see the module notes)."""
 
@@ -28,9 +75,10 @@ class NpyReader(CloudReader):
 
     def __init__(self, path: Path) -> None:
         super().__init__(path)
+        _check_npy(path)
         try:
             arr = np.load(path, mmap_mode="r", allow_pickle=False)
-        except ValueError as exc:
+        except (ValueError, EOFError, OSError) as exc:
             raise ValueError(f"{path}: not a readable .npy array ({exc})") from None
         if not isinstance(arr, np.ndarray):
             raise ValueError(f"{path}: expected one .npy array, got {type(arr).__name__}")

@@ -515,7 +515,7 @@ def correct_file(
     if outside == "nan" and out_fmt == "las":
         raise ValueError(
             f"output {str(out)!r}: outside='nan' cannot be stored in LAS/LAZ integer "
-            "coordinates; use 'extrapolate', 'clamp' or 'raise', or write .npy/.ply/text"
+            f"coordinates (int32 X, Y, Z); {_NAN_HINT}"
         )
     t0 = time.perf_counter()
     options: dict[str, Any] = {"parallel": bool(parallel)}
@@ -557,6 +557,29 @@ def _corrected_bounds(model: Any, src: Path, src_fmt: str, chunk: int, outside: 
     return lo, hi
 
 
+#: what to do instead of outside="nan" into integer coordinates
+_NAN_HINT = ("use outside='clamp' (--outside clamp), 'extrapolate' or 'raise', or write a "
+             "float format (.npy, .csv/.txt/.xyz, or .ply from a non-PLY input)")
+
+
+def _check_nan_storable(reader: CloudReader, src_fmt: str, out: Path, out_fmt: str) -> None:
+    """``outside="nan"`` into a PLY pass-through output whose coordinates are integers (it keeps
+    the input's property types) is refused before the output exists; LAS/LAZ outputs are
+    refused by :func:`correct_file` itself, and every other output stores floats."""
+    if out_fmt != "ply" or src_fmt != "ply":
+        return
+    record = getattr(reader, "record", None)
+    if record is None:
+        return
+    ints = [c for c in "xyz" if record[c].kind in "iu"]
+    if ints:
+        types = ", ".join(f"{c} {record[c]}" for c in ints)
+        raise ValueError(
+            f"output {str(out)!r}: outside='nan' cannot be stored in this PLY file's integer "
+            f"coordinates ({types}; the output keeps the input's property types); {_NAN_HINT}"
+        )
+
+
 def _run(model: Any, src: Path, src_fmt: str, out: Path, out_fmt: str, same: bool, chunk: int,
          outside: str, device: Any, backend: str, progress: Any, pipeline: bool,
          options: dict[str, Any], normals: bool = True) -> CorrectionResult:
@@ -564,6 +587,12 @@ def _run(model: Any, src: Path, src_fmt: str, out: Path, out_fmt: str, same: boo
     if src_fmt != "text" and reader.n == 0:  # text files with no points fail when opened
         reader.close()
         raise ValueError(f"input {str(src)!r} holds no points")
+    if outside == "nan":
+        try:
+            _check_nan_storable(reader, src_fmt, out, out_fmt)
+        except ValueError:
+            reader.close()
+            raise
     atom = AtomicOutput(out, like=src if same else None)
     writer: Writer | None = None
     bar = None

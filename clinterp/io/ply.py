@@ -41,6 +41,14 @@ __all__ = ["NORMAL_NAMES", "PlyPassWriter", "PlyReader", "PlyWriter"]
 NORMAL_NAMES = ("nx", "ny", "nz")
 
 
+def _is_number(s: bytes) -> bool:
+    try:
+        float(s)
+    except ValueError:
+        return False
+    return True
+
+
 def _ply_header(path: Path) -> tuple[Any, int, bytes]:
     plyfile = optional("plyfile")
     with open(path, "rb") as f:
@@ -63,8 +71,18 @@ def _ply_header(path: Path) -> tuple[Any, int, bytes]:
         f.seek(0)
         try:
             meta = plyfile.PlyData._parse_header(f)
-        except plyfile.PlyParseError as exc:
-            raise ValueError(f"{path}: bad PLY header ({exc})") from None
+        except UnicodeDecodeError:
+            at = next((i for i, b in enumerate(head[:offset]) if b > 0x7F), None)
+            line = 0 if at is None else head[:at].count(b"\n") + 1
+            where = "" if at is None else f" (byte 0x{head[at]:02x} on line {line})"
+            raise ValueError(f"{path}: bad PLY header: not ASCII text{where}; a PLY header is "
+                             "ASCII") from None
+        except Exception as exc:  # plyfile's own PlyParseError and whatever else bad text gives
+            raise ValueError(f"{path}: bad PLY header ({type(exc).__name__}: {exc})") from None
+    for e in meta.elements:
+        if e.count < 0:
+            raise ValueError(f"{path}: bad PLY header (element {e.name!r} has a negative "
+                             f"count, {e.count})")
     return meta, offset, head[:offset]
 
 
@@ -182,7 +200,10 @@ class PlyReader(CloudReader):
             try:
                 xyz = np.array([[r[c] for c in self.cols] for r in rows], dtype=np.float64)
             except ValueError:
-                raise ValueError(f"{self.path}: non-numeric vertex coordinate") from None
+                bad = next((ln for r, ln in zip(rows, linenos) if not all(
+                    _is_number(r[c]) for c in self.cols)), None)
+                where = "" if bad is None else f" on line {bad}"
+                raise ValueError(f"{self.path}: non-numeric vertex coordinate{where}") from None
             lines_at = np.asarray(linenos)
             normals = (None if self.normal_cols is None
                        else partial(self._ascii_normals, rows, lines_at))

@@ -1,6 +1,7 @@
 """Text point clouds: ``.csv``, ``.txt``, ``.xyz``, one point per line.
 
-With or without a header row; the delimiter is detected (semicolon, tab, comma, else
+UTF-8 (or ASCII) text, with or without a byte-order mark (kept in a same-format output); with
+or without a header row; the delimiter is detected (semicolon, tab, comma, else
 whitespace); columns named ``x y z`` in the header are the coordinates, else the first three;
 extra columns are kept (as text, verbatim). Blank lines and ``#`` comment lines are skipped.
 Coordinates are read as float64; float32 values are written with 9 significant digits (they read
@@ -40,6 +41,9 @@ def _is_number(s: str) -> bool:
     return True
 
 
+_BOM = b"\xef\xbb\xbf"
+
+
 class TextReader(CloudReader):
     format = "text"
 
@@ -49,21 +53,27 @@ class TextReader(CloudReader):
         header_line: str | None = None
         first: str | None = None
         self._first_line = 0
-        with self._open() as f:
-            for lineno, line in enumerate(f, 1):
-                s = line.strip()
-                if not s or s.startswith("#"):
-                    self.preamble.append(line.rstrip("\r\n"))
-                    continue
-                if header_line is None:
-                    fields = _split(s, _detect_delimiter(s))
-                    if not all(_is_number(x) for x in fields[:3]):
-                        header_line = s
+        with open(path, "rb") as fb:
+            #: the file starts with a UTF-8 byte-order mark (read past, written back)
+            self.bom = fb.read(len(_BOM)) == _BOM
+        try:
+            with self._open() as f:
+                for lineno, line in enumerate(f, 1):
+                    s = line.strip()
+                    if not s or s.startswith("#"):
                         self.preamble.append(line.rstrip("\r\n"))
                         continue
-                first = s
-                self._first_line = lineno
-                break
+                    if header_line is None:
+                        fields = _split(s, _detect_delimiter(s))
+                        if not all(_is_number(x) for x in fields[:3]):
+                            header_line = s
+                            self.preamble.append(line.rstrip("\r\n"))
+                            continue
+                    first = s
+                    self._first_line = lineno
+                    break
+        except UnicodeDecodeError:
+            raise self._not_utf8() from None
         if first is None:
             raise ValueError(f"{path}: no points found (empty file or only a header)")
         self.delimiter = _detect_delimiter(first)
@@ -89,21 +99,53 @@ class TextReader(CloudReader):
         self._n: int | None = None
 
     def _open(self) -> Any:
-        return open(self.path, encoding="utf-8", newline=None)
+        # utf-8-sig: a byte-order mark is not part of the first line
+        return open(self.path, encoding="utf-8-sig", newline=None)
+
+    def _not_utf8(self) -> ValueError:
+        """The error for a file that is not UTF-8: the first line that does not decode (found
+        by reading the file again, as bytes, up to it)."""
+        lineno = 0
+        with open(self.path, "rb") as f:
+            for raw in f:
+                if lineno == 0 and raw.startswith(_BOM):
+                    raw = raw[len(_BOM):]
+                # the text reader's universal newlines: a lone \r ends a line too
+                for part in raw.splitlines() or [raw]:
+                    lineno += 1
+                    try:
+                        part.decode("utf-8")
+                    except UnicodeDecodeError as exc:
+                        return ValueError(
+                            f"{self.path}: line {lineno} is not UTF-8 text (byte "
+                            f"0x{part[exc.start]:02x} at column {exc.start + 1}); expected "
+                            "UTF-8 or ASCII text, one point per line"
+                        )
+        return ValueError(f"{self.path}: not UTF-8 text; expected UTF-8 or ASCII text, one "
+                          "point per line")
 
     @property
     def n(self) -> int:
         if self._n is None:
             n = 0
-            with self._open() as f:
-                for line in islice(f, self._first_line - 1, None):
-                    s = line.strip()
-                    if s and not s.startswith("#"):
-                        n += 1
+            try:
+                with self._open() as f:
+                    for line in islice(f, self._first_line - 1, None):
+                        s = line.strip()
+                        if s and not s.startswith("#"):
+                            n += 1
+            except UnicodeDecodeError:
+                raise self._not_utf8() from None
             self._n = n
         return self._n
 
     def chunks(self, size: int = DEFAULT_FILE_CHUNK) -> Iterator[Chunk]:
+        try:
+            yield from self._chunks(size)
+        except UnicodeDecodeError:
+            raise self._not_utf8() from None
+
+    def _chunks(self, size: int) -> Iterator[Chunk]:
         start = 0
         with self._open() as f:
             numbered = enumerate(islice(f, self._first_line - 1, None), self._first_line)
@@ -151,7 +193,7 @@ class TextReader(CloudReader):
         return xyz, (rows if ncols > 3 else None)
 
     def passthrough_writer(self, path: Path, target: Path, **options: Any) -> Writer:
-        return TextWriter(path, self.delimiter, self.cols, self.preamble)
+        return TextWriter(path, self.delimiter, self.cols, self.preamble, bom=self.bom)
 
 
 def float_formatter(dtype: np.dtype) -> Any:
@@ -170,9 +212,12 @@ class TextWriter(Writer):
         cols: list[int] | None = None,
         preamble: list[str] | None = None,
         dtype: Any = np.float64,
+        *,
+        bom: bool = False,
     ) -> None:
         self.companions = []
-        self.f = open_output(path, "t", encoding="utf-8", newline="\n")
+        self.f = open_output(path, "t", encoding="utf-8-sig" if bom else "utf-8",
+                             newline="\n")
         self.sep = " " if delimiter is None else delimiter
         self.cols = cols
         self.fmt = float_formatter(dtype)
