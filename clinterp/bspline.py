@@ -24,8 +24,18 @@ from .reference.bspline import (
     farin_to_standard_knots,
 )
 
-__all__ = ["MAX_DEGREE", "BSpline", "bspline_evaluate_cl", "farin_to_standard_knots"]
+__all__ = ["MAX_DEGREE", "MAX_KERNEL_VALUE_SIZE", "BSpline", "bspline_evaluate_cl",
+           "farin_to_standard_knots"]
 
+
+_INT_MAX = 2**31 - 1
+#: largest value size ``prod(c.shape[1:])`` of the OpenCL kernel (the numpy backend has no
+#: limit). The kernel sizes no array by it (its private arrays are sized by the degree, at most
+#: MAX_DEGREE = 25): it loops over the values, unrolled up to 16 of them, so every size compiles
+#: to a small program (measured on PoCL: 0.3-1.5 s at any size, degree <= 8). The bound keeps
+#: the kernel's int indices in range (16 lanes of values); ``n * size < 2**31`` too, for ``n``
+#: coefficients.
+MAX_KERNEL_VALUE_SIZE = _INT_MAX // 16
 
 #: points per work-item (vector lanes) on CPU devices, by itemsize: one AVX-512 register
 _PPI = {4: 16, 8: 8}
@@ -142,6 +152,16 @@ def _knot_pairs(t: np.ndarray, offset: int = 0) -> tuple[np.ndarray, np.ndarray,
     return hi, lo, val
 
 
+def _check_kernel_values(n: int, dim: int, shape: tuple[int, ...]) -> None:
+    """The value size (and the coefficient table) must fit the kernel's int indices."""
+    if dim > MAX_KERNEL_VALUE_SIZE or n * dim > _INT_MAX:
+        raise ValueError(
+            f"the opencl backend supports value sizes up to {MAX_KERNEL_VALUE_SIZE} and at most "
+            f"{_INT_MAX} coefficient numbers (n * value size), got value size {dim} and "
+            f"{n * dim} numbers (c has shape {shape}); use backend='numpy'"
+        )
+
+
 def bspline_evaluate_cl(
     t: ArrayLike,
     c: ArrayLike,
@@ -171,7 +191,8 @@ def bspline_evaluate_cl(
     t : array_like, shape (n + k + 1,)
         Knots, non-decreasing.
     c : array_like, shape (n, ...)
-        Coefficients; trailing axes are the value shape.
+        Coefficients; trailing axes are the value shape, of any size up to
+        :data:`MAX_KERNEL_VALUE_SIZE` values (with ``n * size < 2**31``).
     k : int
         Degree, ``0 <= k <= MAX_DEGREE`` (a compile-time constant of the kernel).
     x : array_like
@@ -228,6 +249,7 @@ def bspline_evaluate_cl(
         if stats is not None:
             stats.update(kernel_s=0.0, chunks=0, chunk=0)
         return np.zeros(x.shape + vshape, dtype=dt)
+    _check_kernel_values(cd.shape[0], dim, c.shape)
     defines = {"K": kd, "DIM": dim,
                "PPI": _PPI[dt.itemsize] if rt.variant == "lanes" else 1}
     if dt == np.float64:

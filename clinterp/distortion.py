@@ -23,8 +23,11 @@ import io
 import json
 import math
 import os
-import tempfile
+import secrets
+import stat
+import struct
 import zipfile
+import zlib
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
@@ -777,17 +780,20 @@ class DistortionModel:
         The archive holds ``header`` (a JSON string: format name and version, clinterp version,
         ``field`` ("displacement": the coefficients are those of ``D``), ``clamp_rule``, basis,
         degree, box, knots, coefficient shape and checksum, fit stats) and ``coefficients``.
-        The name is used as given (no extension is appended).
+        The name is used as given (no extension is appended). The file is created with the
+        permissions a plain ``open(path, "wb")`` gives: those of the file it replaces, else
+        ``0o666`` less the umask (the bytes go to a temporary file beside it, renamed over
+        ``path`` once complete).
         """
         path = Path(path)
         data = self.to_bytes()
-        fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".npz", dir=path.parent or ".")
+        fd, tmp = _create_temporary(path)
         try:
             with os.fdopen(fd, "wb") as fh:
                 fh.write(data)
             os.replace(tmp, path)
         except BaseException:
-            if os.path.exists(tmp):
+            if os.path.lexists(tmp):
                 os.unlink(tmp)
             raise
 
@@ -806,6 +812,35 @@ class DistortionModel:
         return (f"DistortionModel(basis={self.basis!r}, degree={self.degree}, "
                 f"box=({lo.tolist()}, {hi.tolist()}), displacement coefficients"
                 f"{self.coefficients.shape})")
+
+
+def _create_temporary(path: Path) -> tuple[int, str]:
+    """Create, exclusively, a hidden temporary file beside ``path`` for an atomic replace:
+    ``(fd, name)``. Its mode is that of an existing regular file at ``path``, else what
+    ``open()`` would give a new file (``0o666`` less the umask, applied by the kernel: no
+    process-wide ``os.umask`` round trip, which would race with other threads)."""
+    flags = (os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_CLOEXEC", 0)
+             | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_BINARY", 0))
+    directory = path.parent
+    for _ in range(100):
+        tmp = str(directory / f".tmp-{secrets.token_hex(8)}.npz")
+        try:
+            fd = os.open(tmp, flags, 0o666)
+        except FileExistsError:
+            continue
+        try:
+            st = os.stat(path)
+        except OSError:
+            return fd, tmp
+        if stat.S_ISREG(st.st_mode) and hasattr(os, "fchmod"):
+            try:
+                os.fchmod(fd, stat.S_IMODE(st.st_mode) & 0o777)
+            except BaseException:
+                os.close(fd)
+                os.unlink(tmp)
+                raise
+        return fd, tmp
+    raise FileExistsError(f"could not create a temporary file in {directory}")
 
 
 def _sha(a: np.ndarray) -> str:
@@ -1147,13 +1182,23 @@ def _n_knots3(n_knots: Any) -> tuple[int, int, int]:
 # --------------------------------------------------------------------------------------------
 
 
+#: largest ``header`` member of a model file (the JSON text as an npy string, 4 bytes a
+#: character): a degree-8 B-spline model with 100 knots per axis needs about 20 kB
+MAX_HEADER_BYTES = 16 << 20
+#: most coefficients (float64 numbers, 128 MiB) a model file may declare; a fitted model holds
+#: far fewer (degree 20 Bernstein: 27,783; the fit's normal equations grow with the square)
+MAX_COEFFICIENTS = 1 << 24
+#: largest npy header (the dict text) accepted in a member, as numpy's own default
+_MAX_NPY_HEADER = 10000
+
+
 def load_model(path: str | os.PathLike[str] | bytes) -> DistortionModel:
     """Read a model written by :meth:`DistortionModel.save`, validating everything.
 
     Parameters
     ----------
     path : str, path-like or bytes
-        The model file, or its contents (:meth:`DistortionModel.to_bytes`).
+        The model file (a regular file), or its contents (:meth:`DistortionModel.to_bytes`).
 
     Returns
     -------
@@ -1162,9 +1207,15 @@ def load_model(path: str | os.PathLike[str] | bytes) -> DistortionModel:
     Raises
     ------
     ModelFileError
-        The file is not a clinterp model (another npz, a text file), is truncated or corrupted,
-        was written by a newer format version, or its header and arrays are inconsistent;
-        ``reason`` says which.
+        The file is not a clinterp model (another npz, a text file, not a regular file), is
+        truncated or corrupted, was written by a newer format version, or its header and
+        arrays are inconsistent; ``reason`` says which. Each member's declared type, shape
+        and (compressed and uncompressed) size are checked against the header before its data
+        is read, so a hostile file costs no more memory than its declared, limited contents:
+        the header member at most :data:`MAX_HEADER_BYTES`, the coefficients at most
+        :data:`MAX_COEFFICIENTS` float64 numbers.
+    FileNotFoundError
+        The file does not exist.
 
     Notes
     -----
@@ -1173,54 +1224,199 @@ def load_model(path: str | os.PathLike[str] | bytes) -> DistortionModel:
     (``field="absolute"`` of :class:`DistortionModel`, with ``clamp_rule="point"``, its
     meaning of ``outside="clamp"``) and corrects points as before: float64 results agree with
     format-1 evaluation to rounding (about 1e-16 relative), float32 results are now exact.
-    FileNotFoundError
-        The file does not exist.
     """
-    source: Any
+    fh: Any
     if isinstance(path, (bytes, bytearray, memoryview)):
-        source = io.BytesIO(bytes(path))
+        data = bytes(path)
+        fh, total = io.BytesIO(data), len(data)
         path = Path("<model bytes>")
     else:
         path = Path(path)
         if not path.exists():
             raise FileNotFoundError(f"model file {path} does not exist")
-        source = path
+        fh, total = _open_regular(path)
 
     def fail(reason: str) -> ModelFileError:
         return ModelFileError(path, reason)
 
+    with fh:
+        header, coef = _read_archive(fh, total, fail)
+    return _model_from(header, coef, fail)
+
+
+def _open_regular(path: Path) -> tuple[Any, int]:
+    """Open ``path`` for reading if it is a regular file (a FIFO would block, a directory or
+    device is no model): ``(file, size)``."""
     try:
-        archive = np.load(source, allow_pickle=False)
-    except ValueError as exc:
-        if "pickle" in str(exc):
-            raise fail("not a clinterp model: not an npz archive (foreign or text file)") from None
-        raise fail(f"not a readable npz archive ({exc})") from None
-    except (zipfile.BadZipFile, OSError, EOFError) as exc:
-        raise fail(f"truncated or corrupted archive ({type(exc).__name__}: {exc})") from None
-    if not isinstance(archive, np.lib.npyio.NpzFile):
+        # O_NONBLOCK: opening a FIFO returns at once instead of waiting for a writer
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_BINARY", 0))
+    except IsADirectoryError:
+        raise ModelFileError(path, "not a regular file (a directory)") from None
+    except OSError as exc:
+        raise ModelFileError(path, f"cannot open it ({type(exc).__name__}: {exc})") from None
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            kind = ("a directory" if stat.S_ISDIR(st.st_mode) else
+                    "a FIFO" if stat.S_ISFIFO(st.st_mode) else
+                    "a socket" if stat.S_ISSOCK(st.st_mode) else "a device or special file")
+            raise ModelFileError(path, f"not a regular file ({kind})")
+        if hasattr(os, "set_blocking"):
+            os.set_blocking(fd, True)
+        return os.fdopen(fd, "rb"), st.st_size
+    except BaseException:
+        os.close(fd)
+        raise
+
+
+#: what reading a hostile zip or npy member can raise, besides ModelFileError
+_READ_ERRORS = (zipfile.BadZipFile, zipfile.LargeZipFile, OSError, EOFError, ValueError,
+                NotImplementedError, KeyError, struct.error, zlib.error)
+
+
+def _read_archive(fh: Any, total: int, fail: Any) -> tuple[dict[str, Any], np.ndarray]:
+    """The JSON header (validated up to the keys :func:`_model_from` needs) and the
+    coefficients of an open model file of ``total`` bytes."""
+    magic = fh.read(6)
+    fh.seek(0)
+    if not magic:
+        raise fail("not a clinterp model: the file is empty")
+    if magic == b"\x93NUMPY":
         raise fail("not a clinterp model: a single .npy array, not an npz archive")
-    with archive:
-        names = sorted(archive.files)
-        if "header" not in names:
-            raise fail(f"not a clinterp model: no 'header' member (members: {names})")
+    if not magic.startswith((b"PK\x03\x04", b"PK\x05\x06")):
+        raise fail("not a clinterp model: not an npz archive (foreign or text file)")
+    try:
+        zf = zipfile.ZipFile(fh)
+    except _READ_ERRORS as exc:
+        raise fail(f"truncated or corrupted archive ({type(exc).__name__}: {exc})") from None
+    with zf:
+        infos: dict[str, zipfile.ZipInfo] = {}
+        for info in zf.infolist():
+            key = info.filename[:-4] if info.filename.endswith(".npy") else info.filename
+            if key in infos:
+                raise fail(f"member {key!r} appears more than once")
+            infos[key] = info
+        names = sorted(infos)
+        shown = names if len(names) <= 10 else [*names[:10], f"... {len(names) - 10} more"]
+        if "header" not in infos:
+            raise fail(f"not a clinterp model: no 'header' member (members: {shown})")
         unexpected = set(names) - {"header", "coefficients"}
         if unexpected:
-            raise fail(f"unexpected members {sorted(unexpected)}")
-        arrays = {}
-        for name in names:
-            try:
-                arrays[name] = archive[name]
-            except (zipfile.BadZipFile, ValueError, OSError, EOFError, KeyError) as exc:
-                raise fail(f"member {name!r} is corrupted, truncated or not a plain array "
-                           f"({type(exc).__name__}: {exc})") from None
-    raw = arrays["header"]
-    if raw.dtype.kind != "U" or raw.ndim != 0:
-        raise fail(f"header must be a string, got an array of dtype {raw.dtype}, shape "
-                   f"{raw.shape}")
+            extra = sorted(unexpected)
+            raise fail(f"unexpected members {extra if len(extra) <= 10 else extra[:10]}")
+        for info in infos.values():
+            if info.compress_size > total or info.header_offset + info.compress_size > total:
+                raise fail(f"member {info.filename!r} claims {info.compress_size} compressed "
+                           f"bytes, more than the file holds (truncated or corrupted)")
+        raw = _read_member(zf, infos["header"], "header", fail, _check_header_member)
+        try:
+            header = json.loads(str(raw))
+        except (ValueError, RecursionError) as exc:  # JSONDecodeError, int digits, nesting
+            raise fail(f"header is not valid JSON ({type(exc).__name__}: {exc})") from None
+        header = _check_header(header, fail)
+        if "coefficients" not in infos:
+            raise fail("no 'coefficients' member")
+        shape = header["coefficient_shape"]
+
+        def check_coefficients(got: tuple[int, ...], dtype: np.dtype) -> None:
+            if list(got) != shape:
+                raise fail(f"coefficients have shape {got}, header says {shape}")
+            if (dtype.kind != "f" or dtype.itemsize != 8 or dtype.shape
+                    or header["coefficient_dtype"] != "float64"):
+                raise fail(f"coefficients must be float64, got {dtype} "
+                           f"(header: {header['coefficient_dtype']!r})")
+
+        coef = _read_member(zf, infos["coefficients"], "coefficients", fail,
+                            check_coefficients)
+    return header, coef
+
+
+def _check_header_member(shape: tuple[int, ...], dtype: np.dtype) -> None:
+    """The ``header`` member: a 0-d unicode string of at most MAX_HEADER_BYTES."""
+    if dtype.kind != "U" or shape != ():
+        raise ValueError(f"header must be a string, got an array of dtype {dtype}, shape "
+                         f"{shape}")
+    if dtype.itemsize > MAX_HEADER_BYTES:
+        raise ValueError(f"header member declares a string of {dtype.itemsize} bytes: too "
+                         f"large (the limit is {MAX_HEADER_BYTES} bytes)")
+
+
+def _read_member(zf: zipfile.ZipFile, info: zipfile.ZipInfo, name: str, fail: Any,
+                 check: Any) -> np.ndarray:
+    """Read the npy member ``info``: its header first, ``check(shape, dtype)`` (raising
+    ModelFileError or ValueError) and the member's size against what the header declares,
+    then the data, exactly."""
+    if not info.filename.endswith(".npy"):
+        raise fail(f"member {name!r} is not an npy array (stored as {info.filename!r})")
+    if info.is_dir():
+        raise fail(f"member {name!r} is a directory entry, not an npy array")
+
+    def corrupted(exc: BaseException) -> ModelFileError:
+        return fail(f"member {name!r} is corrupted, truncated or not a plain array "
+                    f"({type(exc).__name__}: {exc})")
+
     try:
-        header = json.loads(str(raw))
-    except json.JSONDecodeError as exc:
-        raise fail(f"header is not valid JSON ({exc})") from None
+        with zf.open(info) as f:
+            shape, fortran, dtype, hlen = _npy_header(f, name, fail)
+            try:
+                check(shape, dtype)
+            except ValueError as exc:
+                if isinstance(exc, ModelFileError):
+                    raise
+                raise fail(str(exc)) from None
+            count = math.prod(shape)
+            nbytes = count * dtype.itemsize
+            if info.file_size != hlen + nbytes:
+                raise fail(f"member {name!r} holds {info.file_size} bytes, its npy header "
+                           f"declares {hlen + nbytes} ({hlen} of header, {nbytes} of data): "
+                           "truncated or corrupted")
+            data = f.read(nbytes)
+            if len(data) != nbytes or f.read(1):  # the last read checks the CRC
+                raise fail(f"member {name!r} is truncated ({len(data)} of {nbytes} bytes)")
+    except ModelFileError:
+        raise
+    except _READ_ERRORS as exc:
+        raise corrupted(exc) from None
+    arr = np.frombuffer(data, dtype=dtype, count=count)
+    return arr.reshape(shape, order="F" if fortran else "C")
+
+
+def _npy_header(f: Any, name: str, fail: Any) -> tuple[tuple[int, ...], bool, np.dtype, int]:
+    """Parse the npy header at the start of stream ``f`` without reading any data:
+    ``(shape, fortran_order, dtype, header bytes)``."""
+    lead = f.read(8)
+    if len(lead) < 8 or lead[:6] != b"\x93NUMPY":
+        raise fail(f"member {name!r} is not an npy array (no npy magic string)")
+    major, minor = lead[6], lead[7]
+    if (major, minor) == (1, 0):
+        field = f.read(2)
+        size = struct.unpack("<H", field)[0] if len(field) == 2 else -1
+    elif (major, minor) == (2, 0):
+        field = f.read(4)
+        size = struct.unpack("<I", field)[0] if len(field) == 4 else -1
+    else:
+        raise fail(f"member {name!r}: unsupported npy format version {major}.{minor}")
+    if not 0 <= size <= _MAX_NPY_HEADER:
+        raise fail(f"member {name!r} is not an npy array (header length {size})")
+    text = f.read(size)
+    if len(text) != size:
+        raise fail(f"member {name!r} is truncated (in its npy header)")
+    buf = io.BytesIO(lead + field + text)
+    fmt = np.lib.format
+    try:
+        fmt.read_magic(buf)
+        reader = fmt.read_array_header_1_0 if major == 1 else fmt.read_array_header_2_0
+        shape, fortran, dtype = reader(buf, max_header_size=_MAX_NPY_HEADER)
+    except Exception as exc:  # numpy's parser on hostile text: ValueError, TokenError, ...
+        raise fail(f"member {name!r} is not an npy array ({type(exc).__name__}: {exc})") \
+            from None
+    if any(not isinstance(d, int) or d < 0 for d in shape):
+        raise fail(f"member {name!r} declares an invalid shape {shape}")
+    return tuple(shape), bool(fortran), np.dtype(dtype), len(lead) + len(field) + size
+
+
+def _check_header(header: Any, fail: Any) -> dict[str, Any]:
+    """Checks of the parsed JSON header that come before the coefficients are read."""
     if not isinstance(header, dict):
         raise fail("header is not a JSON object")
     if header.get("format") != FORMAT_NAME:
@@ -1240,16 +1436,19 @@ def load_model(path: str | os.PathLike[str] | bytes) -> DistortionModel:
     missing = [k for k in required if k not in header]
     if missing:
         raise fail(f"header lacks {missing}")
-    if "coefficients" not in arrays:
-        raise fail("no 'coefficients' member")
-    coef = arrays["coefficients"]
     shape = header["coefficient_shape"]
-    if list(coef.shape) != shape:
-        raise fail(f"coefficients have shape {coef.shape}, header says {shape}")
-    if (coef.dtype.kind != "f" or coef.dtype.itemsize != 8
-            or header["coefficient_dtype"] != "float64"):
-        raise fail(f"coefficients must be float64, got {coef.dtype} "
-                   f"(header: {header['coefficient_dtype']!r})")
+    if not (isinstance(shape, list) and len(shape) == 4
+            and all(isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in shape)):
+        raise fail(f"coefficient_shape must be a list of 4 non-negative ints, got {shape!r}")
+    if math.prod(shape) > MAX_COEFFICIENTS:
+        raise fail(f"coefficient_shape {shape} declares {math.prod(shape)} coefficients, which "
+                   f"exceeds the limit of a model file ({MAX_COEFFICIENTS})")
+    return header
+
+
+def _model_from(header: dict[str, Any], coef: np.ndarray, fail: Any) -> DistortionModel:
+    """The model of a header checked by :func:`_check_header` and its coefficients."""
+    version = header["format_version"]
     coef = coef.astype(np.float64)  # native byte order (files from big-endian machines)
     if _sha(coef) != header["coefficients_sha256"]:
         raise fail("coefficients do not match their checksum (corrupted)")

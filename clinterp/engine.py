@@ -4,6 +4,11 @@ Nothing here touches OpenCL at import time. The default device is chosen on firs
 ``CLINTERP_DEVICE`` environment variable when set (an index into :func:`devices` or a substring of
 "platform / device name"), else the first GPU, else the first CPU device (PoCL).
 
+Environment settings (``CLINTERP_DEVICE``, ``CLINTERP_CHUNK``: :func:`default_chunk`,
+``CLINTERP_POOL_BYTES``: :class:`OutputPool`, ``CLINTERP_VARIANT``: :class:`Runtime`) are read
+when first needed, not at import; a value outside the accepted forms raises an error that names
+the variable and the value (NoOpenCLError for a device that does not exist, ValueError else).
+
 Every evaluator moves its data through :func:`launch`, which normalises arrays once, splits the
 points into chunks that fit the device, avoids copies on CPU devices (``USE_HOST_PTR``) and
 returns numpy arrays.
@@ -12,10 +17,12 @@ returns numpy arrays.
 from __future__ import annotations
 
 import os
+import re
 import sys
 import threading
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from fractions import Fraction
 from functools import cache
 from pathlib import Path
 from typing import Any
@@ -193,9 +200,13 @@ def _select(spec: int | str) -> Any:
 
 
 def _default_device() -> Any:
-    env = os.environ.get("CLINTERP_DEVICE", "").strip()
+    raw = os.environ.get("CLINTERP_DEVICE", "")
+    env = raw.strip()
     if env:
-        return _select(env)
+        try:
+            return _select(env)
+        except NoOpenCLError as exc:
+            raise NoOpenCLError(f"CLINTERP_DEVICE={raw!r} names no device: {exc}") from None
     cl = _cl()
     devs = _all_devices()
     for want in (cl.device_type.GPU, cl.device_type.CPU):
@@ -414,17 +425,75 @@ def get_runtime(device: Any = None) -> Runtime:
         return rt
 
 
+def _env(name: str) -> str | None:
+    """The value of environment variable ``name``, or None when unset or blank."""
+    raw = os.environ.get(name)
+    return raw if raw is not None and raw.strip() else None
+
+
+_NUMBER = re.compile(r"[0-9][0-9_]*(\.[0-9_]*)?([eE][+]?[0-9]{1,2})?")
+
+
+def _parse_count(name: str, raw: str) -> int:
+    """A positive whole number: ``4096``, ``1_000_000``, ``1e6``, ``2.5e5``."""
+    text = raw.strip()
+    value = None
+    if _NUMBER.fullmatch(text):
+        try:
+            exact = Fraction(text.replace("_", ""))
+        except ValueError:
+            exact = None
+        if exact is not None and exact.denominator == 1:
+            value = int(exact)
+    if value is None or value < 1:
+        raise ValueError(
+            f"{name}={raw!r} is not a positive whole number of points (accepted: 4096, "
+            "1_000_000, 1e6)"
+        )
+    return value
+
+
+#: units of CLINTERP_POOL_BYTES (case-insensitive)
+_SIZE_UNITS = {"": 1, "b": 1, "k": 10**3, "kb": 10**3, "m": 10**6, "mb": 10**6, "g": 10**9,
+               "gb": 10**9, "t": 10**12, "tb": 10**12, "kib": 2**10, "mib": 2**20,
+               "gib": 2**30, "tib": 2**40}
+_SIZE = re.compile(r"([0-9][0-9_]*(?:\.[0-9_]*)?(?:[eE][+]?[0-9]{1,2})?)\s*([A-Za-z]*)")
+
+
+def _parse_size(name: str, raw: str) -> int:
+    """A byte count >= 0: ``10000000``, ``1e9``, ``512MiB``, ``1.5 GiB``, ``64kB`` (k, M, G, T
+    powers of 1000; KiB, MiB, GiB, TiB powers of 1024; case-insensitive)."""
+    m = _SIZE.fullmatch(raw.strip())
+    value = None
+    if m and m.group(2).lower() in _SIZE_UNITS:
+        try:
+            exact = Fraction(m.group(1).replace("_", "")) * _SIZE_UNITS[m.group(2).lower()]
+        except ValueError:
+            exact = None
+        if exact is not None and exact.denominator == 1:
+            value = int(exact)
+    if value is None or value < 0:
+        raise ValueError(
+            f"{name}={raw!r} is not a size in bytes (accepted: a whole number of bytes >= 0 "
+            "such as 10000000 or 1e9, or one with a unit: 64kB, 512MiB, 1.5GiB; "
+            "k/M/G/T = 1000^n, KiB/MiB/GiB/TiB = 1024^n; 0 turns the pool off)"
+        )
+    return value
+
+
 def default_chunk(rt: Runtime, bytes_per_point: int) -> int:
     """Points per chunk, bounded by the device's largest allocation.
 
-    ``CLINTERP_CHUNK`` when set; else, on zero-copy (CPU) devices, as many points as the largest
-    allocation holds (a chunk there bounds no transfer buffer, and each extra launch ends with the
-    cores waiting for its last work-groups: degree-5 Bezier, 1e7 points, float32: kernel time
-    ~27 -> ~24 ms); else :data:`DEFAULT_CHUNK`.
+    ``CLINTERP_CHUNK`` when set (a positive whole number: ``4096``, ``1_000_000`` or ``1e6``;
+    anything else raises ValueError naming the variable and the value; values above
+    ``2**31 - 1`` act as ``2**31 - 1``); else, on zero-copy (CPU) devices, as many points as
+    the largest allocation holds (a chunk there bounds no transfer buffer, and each extra
+    launch ends with the cores waiting for its last work-groups: degree-5 Bezier, 1e7 points,
+    float32: kernel time ~27 -> ~24 ms); else :data:`DEFAULT_CHUNK`.
     """
-    env = os.environ.get("CLINTERP_CHUNK", "").strip()
-    if env.isdigit() and int(env) > 0:
-        chunk = int(env)
+    env = _env("CLINTERP_CHUNK")
+    if env is not None:
+        chunk = min(_parse_count("CLINTERP_CHUNK", env), 2**31 - 1)
     elif rt.zero_copy:
         chunk = 2**31 - 1
     else:
@@ -445,15 +514,25 @@ class OutputPool:
     reference count of the block: every view of it keeps it alive, so a block still visible to
     the caller is never reused).
 
-    Free blocks are kept up to ``CLINTERP_POOL_BYTES`` bytes (default 1 GiB; 0 disables the pool);
-    arrays below ``min_bytes`` are allocated directly. :meth:`release` drops the free blocks.
+    The pool holds at most ``limit`` bytes of blocks, those still in use by the caller's arrays
+    and the free ones together (:attr:`held_bytes`): a request that would exceed it, after the
+    oldest free blocks are dropped, is allocated directly and never pooled, and so is any array
+    below ``min_bytes``. :meth:`release` drops the free blocks.
+
+    Parameters
+    ----------
+    limit : int, optional
+        Bytes the pool may hold; 0 disables it. Default: ``CLINTERP_POOL_BYTES``, read on first
+        use, else 1 GiB. The variable takes a whole number of bytes (``10000000``, ``1e9``) or
+        one with a unit (``64kB``, ``512MiB``, ``1.5GiB``; k, M, G, T are powers of 1000, KiB,
+        MiB, GiB, TiB of 1024; case-insensitive); anything else raises ValueError naming the
+        variable and the value.
+    min_bytes : int
+        Smaller arrays are plain ``np.empty``.
     """
 
     def __init__(self, limit: int | None = None, min_bytes: int = 1 << 22) -> None:
-        if limit is None:
-            env = os.environ.get("CLINTERP_POOL_BYTES", "").strip()
-            limit = int(env) if env.isdigit() else 1 << 30
-        self.limit = limit
+        self._limit = None if limit is None else check_int(limit, "limit", 0)
         self.min_bytes = min_bytes
         self._lock = threading.Lock()
         # the reference count of a block that only the pool holds, measured through the same
@@ -461,6 +540,20 @@ class OutputPool:
         self._blocks: list[np.ndarray] = [np.empty(1, np.uint8)]
         self._baseline = self._refs(0)
         self._blocks = []
+
+    @property
+    def limit(self) -> int:
+        """Bytes the pool may hold (``CLINTERP_POOL_BYTES`` unless given; 0: off)."""
+        if self._limit is None:
+            env = _env("CLINTERP_POOL_BYTES")
+            self._limit = 1 << 30 if env is None else _parse_size("CLINTERP_POOL_BYTES", env)
+        return self._limit
+
+    @limit.setter
+    def limit(self, value: int) -> None:
+        with self._lock:
+            self._limit = check_int(value, "limit", 0)
+            self._trim(self._limit)
 
     def _refs(self, i: int) -> int:
         return sys.getrefcount(self._blocks[i])
@@ -472,27 +565,34 @@ class OutputPool:
         """An uninitialised C-contiguous array, from a free block when one fits exactly."""
         dtype = np.dtype(dtype)
         nbytes = int(np.prod(shape, dtype=np.int64)) * dtype.itemsize
-        if self.limit <= 0 or nbytes < self.min_bytes:
+        limit = self.limit
+        if nbytes < self.min_bytes or nbytes > limit:
             return np.empty(shape, dtype)
         with self._lock:
             for i in range(len(self._blocks)):
                 if self._blocks[i].nbytes == nbytes and self._is_free(i):
                     self._blocks.append(self._blocks.pop(i))  # most recently used last
                     return self._blocks[-1].view(dtype).reshape(shape)
-            self._trim(self.limit - nbytes)
+            self._trim(limit - nbytes)
+            if self._held() + nbytes > limit:  # the blocks in use leave no room: not pooled
+                return np.empty(shape, dtype)
             self._blocks.append(np.empty(nbytes, np.uint8))
             return self._blocks[-1].view(dtype).reshape(shape)
 
+    def _held(self) -> int:
+        return sum(b.nbytes for b in self._blocks)
+
     def _trim(self, keep: int) -> None:
-        """Drop the oldest free blocks until the free ones hold at most ``keep`` bytes."""
-        free = [i for i in range(len(self._blocks)) if self._is_free(i)]
-        total = sum(self._blocks[i].nbytes for i in free)
+        """Drop the oldest free blocks until all blocks hold at most ``keep`` bytes (or no free
+        block is left)."""
+        total = self._held()
         drop = set()
-        for i in free:  # oldest first
+        for i in range(len(self._blocks)):  # oldest first
             if total <= max(keep, 0):
                 break
-            total -= self._blocks[i].nbytes
-            drop.add(i)
+            if self._is_free(i):
+                total -= self._blocks[i].nbytes
+                drop.add(i)
         if drop:
             self._blocks = [b for i, b in enumerate(self._blocks) if i not in drop]
 
@@ -508,6 +608,12 @@ class OutputPool:
             return sum(
                 self._blocks[i].nbytes for i in range(len(self._blocks)) if self._is_free(i)
             )
+
+    @property
+    def held_bytes(self) -> int:
+        """Bytes of every block the pool holds, in use or free (at most :attr:`limit`)."""
+        with self._lock:
+            return self._held()
 
 
 #: the pool of :func:`launch`'s outputs

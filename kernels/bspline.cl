@@ -2,6 +2,11 @@
  *
  * Compile-time constants: K (degree >= 0), DIM (values per coefficient, >= 1), PPI (points per
  * work-item, a power of two handled in vector lanes of width PPI; 1 = scalar).
+ * Private arrays are sized by K only (0 <= K <= 25, clinterp.reference.bspline.MAX_DEGREE: at
+ * most 2K + K(K+1)/2 + K + 1 reals or vectors); DIM is a stride and a loop bound, never an
+ * array size, and the value loop is unrolled only for DIM <= BSP_UNROLL_VALUES (with K <= 8),
+ * so any value count compiles to the same small code (the host keeps n * DIM and 16 * DIM
+ * below 2**31: int indices).
  *
  * Host contract (clinterp/bspline.py):
  *   t      knots, len(t) = n + K + 1, in real_t; float64: the knots themselves;
@@ -69,6 +74,14 @@
 #define UNROLL _Pragma("unroll")
 #else
 #define UNROLL _Pragma("unroll 1")
+#endif
+/* the loop over the DIM values of a point: unrolled for a few values (a 3-D curve), a loop for
+   more (the code would grow as DIM: 8192 values crashed the compiler's stack) */
+#define BSP_UNROLL_VALUES 16
+#if K <= 8 && DIM <= BSP_UNROLL_VALUES
+#define UNROLL_V _Pragma("unroll")
+#else
+#define UNROLL_V _Pragma("unroll 1")
 #endif
 
 /* interval index of xv: see the contract above */
@@ -295,7 +308,6 @@ kernel void bspline_eval(const int n,
     }
     const IV i = s + cnt;
     const IV ci = (i - K) * DIM;
-    RV res[DIM];
 #if K > 0
     RV tk[2 * K];
 #if BSP_PAIRS
@@ -323,7 +335,19 @@ kernel void bspline_eval(const int n,
             }
         }
     }
-    UNROLL for (int dd = 0; dd < DIM; ++dd) {
+#endif
+    const RV nanv = (RV)(REAL_NAN);
+    global real_t *o = out + (size_t)p0 * DIM;
+#ifdef SCATTER_AVX
+    const IV lane = (IV)(0, 1, 2, 3, 4, 5, 6, 7
+#if PPI == 16
+                         , 8, 9, 10, 11, 12, 13, 14, 15
+#endif
+                         ) * DIM;
+#endif
+    /* each value of the point is computed and stored in turn (no array of DIM results) */
+    UNROLL_V for (int dd = 0; dd < DIM; ++dd) {
+#if K > 0
         RV d[K + 1];
         UNROLL for (int j = 0; j <= K; ++j) {
             const IV cj = ci + (j * DIM + dd);
@@ -335,34 +359,19 @@ kernel void bspline_eval(const int n,
                 d[j] = d[j - 1] + alpha[q++] * (d[j] - d[j - 1]);
             }
         }
-        res[dd] = d[K];
-    }
+        RV res = d[K];
 #else
-    UNROLL for (int dd = 0; dd < DIM; ++dd) {
         const IV cj = ci + dd;
-        res[dd] = GATHER(c, cj);
-    }
+        RV res = GATHER(c, cj);
 #endif
-    if (!extrap) {
-        const RV nanv = (RV)(REAL_NAN);
-        UNROLL for (int dd = 0; dd < DIM; ++dd) {
-            res[dd] = select(res[dd], nanv, (xv < lo) | (xv > hi));
+        if (!extrap) {
+            res = select(res, nanv, (xv < lo) | (xv > hi));
         }
-    }
-    global real_t *o = out + (size_t)p0 * DIM;
 #ifdef SCATTER_AVX
-    const IV lane = (IV)(0, 1, 2, 3, 4, 5, 6, 7
-#if PPI == 16
-                         , 8, 9, 10, 11, 12, 13, 14, 15
-#endif
-                         ) * DIM;
-    UNROLL for (int dd = 0; dd < DIM; ++dd) {
-        SCATTER_AVX(o, lane + dd, res[dd]);
-    }
+        SCATTER_AVX(o, lane + dd, res);
 #else
-    UNROLL for (int dd = 0; dd < DIM; ++dd) {
-        SCATTER_(o, res[dd], dd);
-    }
+        SCATTER_(o, res, dd);
 #endif
+    }
 }
 #endif

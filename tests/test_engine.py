@@ -209,10 +209,13 @@ def test_output_pool_limit_and_release():
     pool = engine.OutputPool(limit=30_000, min_bytes=1024)
     arrays = [pool.empty((1000, 3), np.float32) for _ in range(5)]  # 12 kB each
     assert pool.pooled_bytes == 0
+    assert pool.held_bytes == 24_000  # the limit counts blocks in use: 3 of 5 are not pooled
+    assert sum(a.flags.owndata for a in arrays) == 3
     del arrays
-    assert pool.pooled_bytes == 60_000
+    assert pool.pooled_bytes == 24_000
     kept = pool.empty((2000, 3), np.float32)  # 24 kB: free blocks trimmed to 30 kB - 24 kB first
-    assert pool.pooled_bytes <= 6_000 and kept.size == 6000
+    assert pool.pooled_bytes <= 6_000 and kept.size == 6000 and pool.held_bytes <= 30_000
+    assert pool.empty((4000, 3), np.float32).flags.owndata  # above the limit: not pooled
     pool.release()
     assert pool.pooled_bytes == 0
     off = engine.OutputPool(limit=0, min_bytes=1024)
