@@ -7,8 +7,9 @@
                  [--plot FILE.png]
     clinterp correct -m MODEL INPUT [OUTPUT] [--chunk N] [--device D] [--outside MODE]
                  [--in-place] [--new-offset] [--keep-normals] [--serial]
-    clinterp correct -m MODEL INPUT... -O DIR [-j N] [...]
+    clinterp correct -m MODEL INPUT... -O DIR [-j N | --scheduler tcp://HOST:8786|local:N] [...]
     clinterp devices
+    clinterp selfcheck [--device D] [--points N] [--variant lanes|scalar|both]
     clinterp demo [--points 10000000] [--degree 5] [--device D]
     clinterp bench [ARGS ...]
 
@@ -437,7 +438,15 @@ def _cmd_correct(args: argparse.Namespace) -> int:
                                 "-O DIR for a folder)")
             output = src
         check_output(output, "output")  # e.g. .copc.laz: refused before the model loads
-    device = _resolve_device(args.device)
+    if args.scheduler is not None:
+        if not many:
+            raise UserError("--scheduler runs the many-files mode: give the output folder "
+                            "with -O DIR")
+        if args.jobs is not None:
+            raise UserError("-j is for local worker processes; with --scheduler, the cluster's "
+                            "workers run the files (local:N starts N)")
+    # with --scheduler the workers resolve --device: no OpenCL in this process
+    device = args.device if args.scheduler is not None else _resolve_device(args.device)
     model = load_model(args.model)
     options = dict(chunk=args.chunk, outside=args.outside, device=device,
                    in_place=args.in_place, new_offset=args.new_offset,
@@ -493,8 +502,15 @@ def _correct_many(args: argparse.Namespace, model: Any, files: list[str],
         else:
             print(f"FAILED  {o.input}: {o.error}", flush=True)
 
-    outs = correct_files(model, files, args.output_dir, outputs=None if args.output_dir
-                         else files, jobs=args.jobs, on_done=summary, **options)
+    if args.scheduler is not None:
+        from .dask import correct_files as correct_on_cluster
+
+        outs = correct_on_cluster(model, files, args.output_dir, args.scheduler,
+                                  outputs=None if args.output_dir else files, on_done=summary,
+                                  **options)
+    else:
+        outs = correct_files(model, files, args.output_dir, outputs=None if args.output_dir
+                             else files, jobs=args.jobs, on_done=summary, **options)
     failed = [o for o in outs if not o.ok]
     n = sum(o.result.n_points for o in outs if o.result is not None)
     dt = time.perf_counter() - t0
@@ -518,6 +534,17 @@ def _cmd_devices(args: argparse.Namespace) -> int:
           + (f" (CLINTERP_DEVICE={os.environ['CLINTERP_DEVICE']})"
              if os.environ.get("CLINTERP_DEVICE") else ""))
     return 0
+
+
+def _cmd_selfcheck(args: argparse.Namespace) -> int:
+    from .engine import VARIANTS, get_runtime
+    from .selfcheck import format_rows, selfcheck
+
+    rt = get_runtime(_resolve_device(args.device) if args.device is not None else None)
+    variants = VARIANTS if args.variant == "both" else (args.variant,)
+    rows = selfcheck(rt, points=args.points, variants=variants)
+    print(format_rows(rows, rt.name))
+    return 0 if all(r.ok for r in rows) else 1
 
 
 # --------------------------------------------------------------------------------- demo
@@ -708,6 +735,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="correct every FILE into DIR (same names; made when missing)")
     p.add_argument("-j", "--jobs", type=_positive_int, default=None,
                    help="with several files: worker processes (default: the number of cores)")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="with several files: run them on a Dask cluster, one task per file: "
+                   "a scheduler address (tcp://host:8786; the files must be at the same paths "
+                   "on every worker) or local:N (N one-thread worker processes started for "
+                   "this call); needs `pip install 'clinterp[dask]'`")
     p.add_argument("--chunk", type=_positive_int, default=1 << 20,
                    help="points per chunk; bounds the memory (default 1048576)")
     p.add_argument("--device", metavar="D",
@@ -732,6 +764,20 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("devices", help="list the OpenCL devices",
                        description="List the OpenCL devices and the default one.")
     p.set_defaults(func=_cmd_devices)
+
+    p = sub.add_parser(
+        "selfcheck", help="check every kernel on a device against the numpy reference",
+        description="Run every kernel family in each kernel layout (vector lanes, one point "
+        "per work-item) and dtype on the device, compare with the numpy reference against the "
+        "error bound of clinterp.bounds, and print the error, the bound and the points/s. "
+        "Exit status 1 if any case fails: run it on a new GPU.")
+    p.add_argument("--device", default=None,
+                   help="OpenCL device: index or name substring (see `clinterp devices`)")
+    p.add_argument("--points", type=_positive_int, default=200_000,
+                   help="points per case (default 200000)")
+    p.add_argument("--variant", choices=("lanes", "scalar", "both"), default="both",
+                   help="kernel layouts to check (default both)")
+    p.set_defaults(func=_cmd_selfcheck)
 
     p = sub.add_parser(
         "demo", help="synthetic distorted cloud: fit, correct, report accuracy and throughput",

@@ -21,7 +21,14 @@ __all__ = [
 
 
 class ClinterpError(Exception):
-    """Base class of every clinterp-specific error."""
+    """Base class of every clinterp-specific error.
+
+    Errors pickle with their attributes (worker processes send them back to the caller: the
+    many-files mode, Dask): the instance's ``__dict__`` travels beside the message.
+    """
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (_rebuild, (type(self), self.args, self.__dict__.copy()))
 
 
 class NoOpenCLError(ClinterpError):
@@ -135,3 +142,11 @@ class ModelFileError(ClinterpError, ValueError):
         super().__init__(f"cannot load model {path!s}: {reason}")
         self.path = str(path)
         self.reason = reason
+
+
+def _rebuild(cls: type, args: tuple[Any, ...], state: dict[str, Any]) -> ClinterpError:
+    """Unpickle a :class:`ClinterpError` without calling its keyword-only ``__init__``."""
+    err = Exception.__new__(cls)
+    err.args = args
+    err.__dict__.update(state)
+    return err  # type: ignore[return-value]

@@ -541,3 +541,18 @@ def test_fit_benchmark_tiny(tmp_path: Path) -> None:
     assert s["coef_rel_diff"] < 1e-9 and s["big_n"] == 4000
     text = bench_fit.markdown(s)
     assert "≤ 1/8 of lstsq's peak memory" in text and "1e7: ≤ 60 s (aim)" in text
+
+
+def test_dask_benchmark_tiny(tmp_path: Path) -> None:
+    """bench/dask.py runs at a tiny size (2 tiles, local clusters of 1 and 2 workers) and
+    reports every figure, the array result bitwise equal to the in-memory correction."""
+    pytest.importorskip("distributed", reason="bench/dask.py needs clinterp[dask]")
+    from bench import dask as bench_dask
+
+    r = bench_dask.run(2, 2000, 1, tmp_path, array_points=30_000)
+    for k in ("dask1", "dask2", "local_jobs1", "local_jobs2"):
+        assert r[f"{k}_pts"] > 0
+    assert r["array_bitwise_equal"] is True and r["array_persist_pts"] > 0
+    assert r["empty_task_s"] > 0 and r["task_bytes"] > len(b"PK") and r["result_bytes"] > 0
+    text = bench_dask.markdown(r)
+    assert "2 workers ≥ 1.6× 1 worker (files)" in text and "| clinterp.dask, 2 one-thread" in text

@@ -523,3 +523,42 @@ def test_mutated_model_files_give_model_file_errors(model_bytes):
         except ModelFileError:
             outcomes["error"] += 1
     assert outcomes["error"] > 300, outcomes
+
+
+def test_errors_pickle_with_their_attributes():
+    """Worker processes send errors back (-j N, Dask): keyword-only constructors must not
+    break unpickling (one OutsideDomainError used to fail every file of `-j 2` as
+    BrokenProcessPool)."""
+    import pickle
+
+    from clinterp import errors
+
+    cases = [
+        errors.OutsideDomainError("3 outside", count=3, first_index=7),
+        errors.ModelFileError("m.npz", "truncated"),
+        errors.FitError("rank deficient", n_samples=10, n_coefficients=27, rank=20,
+                        condition=1e9),
+        errors.DeviceCapabilityError("no fp64", device="gpu", capability="cl_khr_fp64"),
+        errors.NoOpenCLError("none"),
+    ]
+    for err in cases:
+        back = pickle.loads(pickle.dumps(err))
+        assert type(back) is type(err) and str(back) == str(err)
+        assert back.__dict__ == err.__dict__
+
+
+def test_many_files_mode_reports_an_outside_error_per_file(tmp_path):
+    import numpy as np
+
+    import clinterp
+
+    model = clinterp.DistortionModel("bernstein", 1, ([0.0] * 3, [1.0] * 3),
+                                     np.zeros((2, 2, 2, 3)))
+    good, bad = tmp_path / "good.npy", tmp_path / "bad.npy"
+    np.save(good, np.full((10, 3), 0.5))
+    np.save(bad, np.full((10, 3), 5.0))
+    res = clinterp.correct_files(model, [good, bad], tmp_path / "out", jobs=2,
+                                 outside="raise")
+    by = {r.input.name: r for r in res}
+    assert by["good.npy"].ok and not by["bad.npy"].ok
+    assert "outside" in str(by["bad.npy"].error)

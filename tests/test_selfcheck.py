@@ -83,3 +83,18 @@ def test_both_layouts_agree_on_the_tensor_kernels(dtype):
                   lambda d, x=x: model.correct(x, device=d, outside="clamp"),
                   lambda d, x=x: model.jacobian(x, device=d, outside="nan")):
             np.testing.assert_allclose(f(b), f(a), rtol=tol, atol=tol)
+
+
+def test_selfcheck_command():
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-m", "clinterp", "selfcheck", "--points", "500",
+                        "--variant", "scalar"], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert "cases within their bounds" in r.stdout and "FAIL" not in r.stdout
+    assert " lanes " not in r.stdout and " scalar " in r.stdout
+    bad = subprocess.run([sys.executable, "-m", "clinterp", "selfcheck", "--device",
+                          "no-such-device"], capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 1 and bad.stderr.count("\n") == 1, bad.stderr
+    assert "clinterp selfcheck: error:" in bad.stderr

@@ -30,7 +30,7 @@ from typing import Any
 from ._base import check_output, check_readable, file_format, optional, same_file
 from .pipeline import CorrectionResult, correct_file
 
-__all__ = ["FileOutcome", "correct_files", "correct_one", "pocl_cache_slot"]
+__all__ = ["FileOutcome", "as_model_bytes", "correct_files", "correct_one", "pocl_cache_slot"]
 
 
 @dataclass
@@ -45,12 +45,15 @@ class FileOutcome:
         Set when the file was corrected.
     error : str or None
         One line (``TypeName: message``) when it failed.
+    worker : str or None
+        The Dask worker that ran the file's last attempt (:func:`clinterp.dask.correct_files`).
     """
 
     input: Path
     output: Path
     result: CorrectionResult | None = None
     error: str | None = None
+    worker: str | None = None
 
     @property
     def ok(self) -> bool:
@@ -71,6 +74,32 @@ def _model_from_bytes(data: bytes) -> Any:
 
         model = _MODELS[key] = load_model(data)
     return model
+
+
+def as_model_bytes(model: Any) -> bytes:
+    """The saved bytes of ``model`` (a :class:`~clinterp.DistortionModel`, its bytes or a model
+    file path), validated: what travels to worker processes instead of a pickled model.
+
+    Raises
+    ------
+    TypeError
+        ``model`` is none of these.
+    clinterp.ModelFileError
+        The bytes or the file are not a readable model.
+    """
+    from ..distortion import DistortionModel, load_model
+
+    if isinstance(model, DistortionModel):
+        return model.to_bytes()
+    if isinstance(model, (bytes, bytearray)):
+        data = bytes(model)
+        load_model(data)  # fails here, before any work, on a bad model
+        return data
+    if isinstance(model, (str, os.PathLike)):
+        load_model(model)
+        return Path(model).read_bytes()
+    raise TypeError(f"model must be a DistortionModel, its bytes or a model file path, got "
+                    f"{type(model).__name__}")
 
 
 def correct_one(model_bytes: bytes, input: str | os.PathLike, output: str | os.PathLike,
@@ -227,19 +256,7 @@ def correct_files(
         In the order of ``inputs``. Failed files have ``error`` set and no output; the others
         are complete.
     """
-    from ..distortion import DistortionModel, load_model
-
-    if isinstance(model, DistortionModel):
-        model_bytes = model.to_bytes()
-    elif isinstance(model, (bytes, bytearray)):
-        model_bytes = bytes(model)
-        load_model(model_bytes)  # fails here, before any work, on a bad model
-    elif isinstance(model, (str, os.PathLike)):
-        load_model(model)
-        model_bytes = Path(model).read_bytes()
-    else:
-        raise TypeError(f"model must be a DistortionModel, its bytes or a model file path, got "
-                        f"{type(model).__name__}")
+    model_bytes = as_model_bytes(model)
     if jobs is not None and (isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1):
         raise ValueError(f"jobs must be a positive int, got {jobs!r}")
     pairs = _plan(inputs, output_dir, outputs, bool(options.get("in_place", False)))
