@@ -146,7 +146,7 @@ class ModelFileError(ClinterpError, ValueError):
 
 def _rebuild(cls: type, args: tuple[Any, ...], state: dict[str, Any]) -> ClinterpError:
     """Unpickle a :class:`ClinterpError` without calling its keyword-only ``__init__``."""
-    err = Exception.__new__(cls)
+    err: ClinterpError = Exception.__new__(cls)
     err.args = args
     err.__dict__.update(state)
-    return err  # type: ignore[return-value]
+    return err
