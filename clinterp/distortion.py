@@ -429,15 +429,9 @@ class DistortionModel:
             of the float64 correction rounded to float32, see the class notes), else float64.
             With ``return_outside``, ``(points, n_outside)``.
         """
-        p = as_real_array(points, "points", min_ndim=1)
-        if p.shape[-1] != 3:
-            raise ValueError(f"points must have shape (..., 3), got shape {p.shape}")
-        check_outside(outside)
-        check_backend(backend)
+        lead, flat = _flat_points(points, outside, backend)
         if not isinstance(return_outside, (bool, np.bool_)):
             raise TypeError(f"return_outside must be a bool, got {return_outside!r}")
-        lead = p.shape[:-1]
-        flat = p.reshape(-1, 3)
         lo, hi = self.box
         point_rule = self.clamp_rule == "point"
         if self.basis == "bernstein":
@@ -530,13 +524,7 @@ class DistortionModel:
 
     def _with_jacobian(self, points: ArrayLike, outside: str, backend: str, device: Any,
                        chunk: int | None) -> tuple[np.ndarray, np.ndarray]:
-        p = as_real_array(points, "points", min_ndim=1)
-        if p.shape[-1] != 3:
-            raise ValueError(f"points must have shape (..., 3), got shape {p.shape}")
-        check_outside(outside)
-        check_backend(backend)
-        lead = p.shape[:-1]
-        flat = p.reshape(-1, 3)
+        lead, flat = _flat_points(points, outside, backend)
         lo, hi = self.box
         point_rule = self.clamp_rule == "point"
         if self.basis == "bernstein":
@@ -843,6 +831,33 @@ def _create_temporary(path: Path) -> tuple[int, str]:
     raise FileExistsError(f"could not create a temporary file in {directory}")
 
 
+def _flat_points(points: ArrayLike, outside: str, backend: str
+                 ) -> tuple[tuple[int, ...], np.ndarray]:
+    """Validated ``(..., 3)`` points and rules: the leading shape and the ``(n, 3)`` view."""
+    p = as_real_array(points, "points", min_ndim=1)
+    if p.shape[-1] != 3:
+        raise ValueError(f"points must have shape (..., 3), got shape {p.shape}")
+    check_outside(outside)
+    check_backend(backend)
+    return p.shape[:-1], p.reshape(-1, 3)
+
+
+def padded_box(lo: np.ndarray, hi: np.ndarray, margin: float
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """The measured points' bounding box ``lo, hi`` grown by ``margin * (hi - lo)`` on each
+    side; a flat axis is an error (shared by :func:`fit_distortion` and
+    :func:`clinterp.io.fit_files`)."""
+    bad = ~(lo < hi)
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise ValueError(
+            f"degenerate box: all measured points have {'xyz'[i]} = {float(lo[i])}; the "
+            "bounding box is flat on that axis (give a box, or points spread in 3-D)"
+        )
+    pad = margin * (hi - lo)
+    return lo - pad, hi + pad
+
+
 def _sha(a: np.ndarray) -> str:
     return hashlib.sha256(np.ascontiguousarray(a, dtype="<f8").tobytes()).hexdigest()
 
@@ -1017,16 +1032,7 @@ def fit_distortion(
             raise ValueError("give either box or margin, not both")
         lo, hi = _box_pair(box)
     else:
-        lo, hi = m.min(axis=0), m.max(axis=0)
-        bad = ~(lo < hi)
-        if bad.any():
-            i = int(np.argmax(bad))
-            raise ValueError(
-                f"degenerate box: all measured points have {'xyz'[i]} = {float(lo[i])}; the "
-                "bounding box is flat on that axis (give a box, or points spread in 3-D)"
-            )
-        pad = margin * (hi - lo)
-        lo, hi = lo - pad, hi + pad
+        lo, hi = padded_box(m.min(axis=0), m.max(axis=0), margin)
     w = check_weights(weights, len(m), like="measured")
     if robust is not None and robust not in ROBUST:
         raise ValueError(f"robust must be one of {ROBUST} or None, got {robust!r}")

@@ -346,7 +346,7 @@ def fit_files(
     FileNotFoundError, PermissionError, TypeError
     """
     from .._calib import ROBUST
-    from ..distortion import _BASES, _box_pair, _degree3, _n_knots3, fit_source
+    from ..distortion import _BASES, _box_pair, _degree3, _n_knots3, fit_source, padded_box
 
     if basis not in _BASES:
         raise ValueError(f"basis must be one of {_BASES}, got {basis!r}")
@@ -421,15 +421,7 @@ def fit_files(
         if given_box is not None:
             lo, hi = given_box
         else:
-            bad = ~(lo < hi)
-            if bad.any():
-                i = int(np.argmax(bad))
-                raise ValueError(
-                    f"degenerate box: all measured points have {'xyz'[i]} = {float(lo[i])}; the "
-                    "bounding box is flat on that axis (give a box, or points spread in 3-D)"
-                )
-            pad = margin * (hi - lo)
-            lo, hi = lo - pad, hi + pad
+            lo, hi = padded_box(lo, hi, margin)
         if folds > n:
             raise ValueError(f"folds must be 0 (no cross-validation) or in [2, {n}], got "
                              f"{folds}")
