@@ -7,6 +7,8 @@ what was expected and what was given (shapes, dtypes, ranges).
 from __future__ import annotations
 
 import numbers
+import os
+from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
@@ -22,6 +24,7 @@ __all__ = [
     "check_knots",
     "check_outside",
     "result_dtype",
+    "write_through",
 ]
 
 Backend = Literal["opencl", "numpy"]
@@ -207,3 +210,11 @@ def check_backend(backend: str) -> str:
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
     return backend
+
+
+def write_through(path: str | os.PathLike[str]) -> Path:
+    """The file that writing ``path`` must replace: the final target of a symbolic link (as
+    ``cp`` and ``open(path, "w")`` write through links; renaming a temporary file over the link
+    itself would leave its target unchanged), else ``path``."""
+    p = Path(path)
+    return Path(os.path.realpath(p)) if p.is_symlink() else p

@@ -15,8 +15,10 @@
 
 Exit status 0 on success; on a user error (bad file, bad argument, missing optional package,
 no OpenCL device) one line ``clinterp <command>: error: ...`` on stderr and status 1 (argparse
-usage errors: 2; interrupted by SIGINT: 130, by SIGTERM: 143, in both cases with no output or
-temporary file left). ``CLINTERP_DEBUG=1`` shows the traceback instead.
+usage errors: 2; interrupted by SIGINT: 130, terminated by SIGTERM, SIGHUP or SIGQUIT: 128 + the
+signal number (143, 129, 131), in every case with no output or temporary file left; only
+SIGKILL can leave a hidden ``.NAME.XXXX.partEXT`` beside the output). ``CLINTERP_DEBUG=1`` shows
+the traceback instead.
 """
 
 from __future__ import annotations
@@ -26,9 +28,8 @@ import importlib
 import importlib.util
 import math
 import os
-import signal
+import re
 import sys
-import threading
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -36,7 +37,8 @@ from typing import Any, cast
 
 import numpy as np
 
-from . import __version__
+from . import __version__, _signals
+from ._signals import Terminated
 from .errors import ClinterpError
 
 __all__ = ["build_parser", "cross_validate", "main", "plot_fit", "synthetic_warp"]
@@ -47,14 +49,6 @@ OVERFIT_RATIO = 1.5
 
 class UserError(Exception):
     """A problem with the user's input, reported as one line without a traceback."""
-
-
-class Terminated(KeyboardInterrupt):
-    """SIGTERM, raised where the program is so that temporary files are removed."""
-
-
-def _on_sigterm(signum: int, frame: Any) -> None:
-    raise Terminated()
 
 
 # ---------------------------------------------------------------------------------- helpers
@@ -91,12 +85,75 @@ def _nonneg_float(text: str) -> float:
     return v
 
 
+#: library parameter spellings in error messages -> the command's options
+_CLI_SPELLING: tuple[tuple[re.Pattern[str], str], ...] = (
+    (re.compile(r"\bin_place=True\b"), "--in-place"),
+    (re.compile(r"\bnew_offset=True\b"), "--new-offset"),
+    (re.compile(r"\bnormals=False\b"), "--keep-normals"),
+    (re.compile(r"\boutside=['\"](\w+)['\"]"), r"--outside \1"),
+    (re.compile(r"\bchunk=(\d+)"), r"--chunk \1"),
+)
+
+
+def cli_spelling(message: str) -> str:
+    """``message`` with the library's parameter names (``in_place=True``, ``outside='nan'``)
+    written as this command's options (``--in-place``, ``--outside nan``).
+
+    Parameters
+    ----------
+    message : str
+        An error message of the library.
+
+    Returns
+    -------
+    str
+    """
+    for pattern, flag in _CLI_SPELLING:
+        message = pattern.sub(flag, message)
+    return message
+
+
 def _one_line(exc: BaseException) -> str:
     text = str(exc).strip() or type(exc).__name__
     first = text.splitlines()[0].strip()
     if isinstance(exc, OSError) and exc.filename and str(exc.filename) not in first:
         first += f": {exc.filename}"
     return first
+
+
+def _refuse_overwriting_inputs(outputs: Sequence[tuple[str, Any]],
+                               inputs: Sequence[tuple[str, Any]]) -> None:
+    """A clear error, before any work, if an output names (or links to) one of the inputs.
+
+    ``outputs`` and ``inputs`` are ``(what, path)`` pairs; ``what`` is how the command line
+    names the argument. Identity is the file's (device, inode): hard and symbolic links count.
+    """
+    ids: dict[tuple[int, int], str] = {}
+    for what, path in inputs:
+        if path is None:
+            continue
+        try:
+            st = os.stat(path)
+        except OSError:
+            continue
+        ids.setdefault((st.st_dev, st.st_ino), f"{what} {str(path)!r}")
+    seen: dict[tuple[Any, ...], str] = {}
+    for what, path in outputs:
+        if path is None:
+            continue
+        try:
+            st = os.stat(path)
+        except OSError:  # not there yet: it cannot be an input (two new outputs: see below)
+            key = None
+        else:
+            key = (st.st_dev, st.st_ino)
+        if key is not None and key in ids:
+            raise UserError(f"{what} {str(path)!r} is the {ids[key]}: writing it would destroy "
+                            "an input; choose another name")
+        name: tuple[Any, ...] = (key,) if key is not None else (None, os.path.abspath(path))
+        if name in seen:
+            raise UserError(f"{what} {str(path)!r} and {seen[name]} are the same file")
+        seen[name] = f"{what} {str(path)!r}"
 
 
 def _n_coefficients(basis: str, degree: int) -> int:
@@ -259,6 +316,10 @@ def _cmd_fit(args: argparse.Namespace) -> int:
     if args.plot:
         _require_matplotlib()
         check_writable(args.plot, "--plot")
+    _refuse_overwriting_inputs(
+        [("-o MODEL", args.output), ("--plot", args.plot)],
+        [("MEASURED input", args.measured), ("TRUTH input", args.truth),
+         ("--weights input", args.weights)])
     if args.folds == 1:
         raise UserError("--folds must be >= 2 (or 0 to skip cross-validation), got 1")
     for path, name in ((args.measured, "MEASURED"), (args.truth, "TRUTH")):
@@ -438,6 +499,12 @@ def _cmd_correct(args: argparse.Namespace) -> int:
                                 "-O DIR for a folder)")
             output = src
         check_output(output, "output")  # e.g. .copc.laz: refused before the model loads
+        _refuse_overwriting_inputs([("OUTPUT", output)], [("-m MODEL", args.model)])
+    else:
+        out_dir = args.output_dir
+        _refuse_overwriting_inputs(
+            [("output", Path(out_dir) / Path(f).name if out_dir is not None else f)
+             for f in files], [("-m MODEL", args.model)])
     if args.scheduler is not None:
         if not many:
             raise UserError("--scheduler runs the many-files mode: give the output folder "
@@ -500,7 +567,7 @@ def _correct_many(args: argparse.Namespace, model: Any, files: list[str],
                   + f"{r.seconds:.2f} s "
                   f"({r.points_per_second / 1e6:.3g} Mpoints/s)", flush=True)
         else:
-            print(f"FAILED  {o.input}: {o.error}", flush=True)
+            print(f"FAILED  {o.input}: {cli_spelling(o.error or '')}", flush=True)
 
     if args.scheduler is not None:
         from .dask import correct_files as correct_on_cluster
@@ -822,8 +889,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         Exit status.
     """
     argv = list(sys.argv[1:] if argv is None else argv)
-    if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGTERM, _on_sigterm)  # clean up like an interrupt
+    restore = _signals.install()  # SIGTERM, SIGHUP, SIGQUIT: clean up like an interrupt
+    try:
+        return _main(argv)
+    finally:
+        restore()
+
+
+def _main(argv: list[str]) -> int:
     parser = build_parser()
     command = argv[0] if argv else ""
     try:
@@ -846,16 +919,16 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _cmd_bench(rest)
         args = parser.parse_args(argv)
         return int(args.func(args))
-    except Terminated:
-        print(f"clinterp {command}: terminated", file=sys.stderr)
-        return 143
+    except Terminated as exc:
+        print(f"clinterp {command}: terminated ({exc.name})", file=sys.stderr)
+        return exc.exit_status
     except KeyboardInterrupt:
         print(f"clinterp {command}: interrupted", file=sys.stderr)
         return 130
     except (UserError, ClinterpError, ValueError, TypeError, OSError, ImportError) as exc:
         if os.environ.get("CLINTERP_DEBUG"):
             raise
-        print(f"clinterp {command}: error: {_one_line(exc)}",
+        print(f"clinterp {command}: error: {cli_spelling(_one_line(exc))}",
               file=sys.stderr)
         return 1
 

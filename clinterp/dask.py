@@ -310,7 +310,7 @@ def _correct_block(block: np.ndarray, model_bytes: bytes, outside: str, device: 
         raise _out_of_box(
             f"{exc.count} of the {block.shape[0]} points of rows {start}:{stop} are outside "
             f"the model's box, the first at row {start + exc.first_index}; pass "
-            "outside='extrapolate', 'clamp' or 'nan' to evaluate them",
+            "outside='extrapolate', outside='clamp' or outside='nan' to evaluate them",
             exc.count, start + exc.first_index) from None
     except Exception as exc:
         portable = _portable(exc)

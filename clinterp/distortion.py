@@ -44,6 +44,7 @@ from ._validate import (
     check_knots,
     check_outside,
     result_dtype,
+    write_through,
 )
 from .errors import ModelFileError
 from .fitting import check_weights, uniform_clamped_knots
@@ -773,7 +774,7 @@ class DistortionModel:
         ``0o666`` less the umask (the bytes go to a temporary file beside it, renamed over
         ``path`` once complete).
         """
-        path = Path(path)
+        path = write_through(path)  # a symbolic link: replace its target, keep the link
         data = self.to_bytes()
         fd, tmp = _create_temporary(path)
         try:

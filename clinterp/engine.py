@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from . import _signals
 from ._validate import check_int
 from .errors import DeviceCapabilityError, KernelBuildError, NoOpenCLError
 
@@ -227,6 +228,7 @@ class Runtime:
         cl = _cl()
         self.device = device
         self.context = context if context is not None else cl.Context([device])
+        _signals.reassert()  # PoCL's LLVM took the signal handlers over (SIGQUIT, SIGXFSZ, ...)
         if queue is None:
             queue = cl.CommandQueue(
                 self.context, device, properties=cl.command_queue_properties.PROFILING_ENABLE

@@ -378,7 +378,7 @@ def test_correct_in_place_and_same_file(model_file: Path, tmp_path: Path) -> Non
     f = tmp_path / "a.npy"
     np.save(f, xyz)
     assert_user_error(run("correct", "-m", model_file, f, f),
-                      r"is the input file; pass in_place=True \(--in-place\)")
+                      r"is the input file; pass --in-place to replace it$")
     assert_user_error(run("correct", "-m", model_file, f),
                       r"OUTPUT is required \(or pass --in-place")
     np.testing.assert_array_equal(np.load(f), xyz)
@@ -477,3 +477,140 @@ def test_bench_forwarding_and_missing(monkeypatch: pytest.MonkeyPatch, tmp_path:
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1
     assert "the benchmark suite is not available in this installation" in err[0]
+
+
+# ------------------------------------------------------- hardening: outputs, links, FIFOs
+
+
+def _bytes(*paths: Path) -> list[bytes]:
+    return [p.read_bytes() for p in paths]
+
+
+def test_fit_refuses_to_overwrite_an_input(data: dict[str, Path], tmp_path: Path) -> None:
+    """`fit ... -o MEASURED` (or TRUTH, or --weights, also through a link or a hard link)
+    is refused before any work, every input unchanged; so is --plot equal to -o."""
+    meas, tru = tmp_path / "meas.csv", tmp_path / "tru.npy"
+    meas.write_bytes(data["measured"].read_bytes())
+    tru.write_bytes(data["truth"].read_bytes())
+    w = tmp_path / "w.txt"
+    w.write_text("1\n" * 400)
+    (tmp_path / "to_truth.npy").symlink_to(tru)
+    os.link(meas, tmp_path / "hard.csv")
+    before = _bytes(meas, tru, w)
+    for out, what in [(meas, "MEASURED"), (tru, "TRUTH"), (tmp_path / "to_truth.npy", "TRUTH"),
+                      (tmp_path / "hard.csv", "MEASURED"), (w, "--weights")]:
+        r = run("fit", meas, tru, "-o", out, "--degree", "2", "--weights", w)
+        assert_user_error(r, rf"^clinterp fit: error: -o MODEL '.*{out.name}' is the {what} "
+                             r"input '.*': writing it would destroy an input")
+        assert r.stdout == ""
+    assert _bytes(meas, tru, w) == before
+    r = run("fit", meas, tru, "-o", tmp_path / "m.npz", "--plot", tmp_path / "m.npz")
+    assert_user_error(r, r"--plot '.*m.npz' and -o MODEL '.*m.npz' are the same file")
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "hard.csv", "meas.csv", "to_truth.npy", "tru.npy", "w.txt"]
+
+
+def test_correct_refuses_to_overwrite_the_model(model_file: Path, tmp_path: Path) -> None:
+    """The model is an input of `correct`: no OUTPUT, --in-place file or -O DIR/NAME may be it."""
+    m = tmp_path / "cal.npy"  # a model saved under a point-cloud name
+    m.write_bytes(model_file.read_bytes())
+    pts = tmp_path / "in.npy"
+    np.save(pts, np.random.default_rng(3).uniform([-100, -100, 200], [100, 100, 400], (50, 3)))
+    before = _bytes(m, pts)
+    assert_user_error(run("correct", "-m", m, pts, m),
+                      r"^clinterp correct: error: OUTPUT '.*cal.npy' is the -m MODEL "
+                      r"'.*cal.npy': writing it would destroy an input")
+    assert_user_error(run("correct", "-m", m, m, "--in-place"), r"OUTPUT '.*cal.npy' is the")
+    sub = tmp_path / "d"
+    sub.mkdir()
+    (sub / "in.npy").symlink_to(m)  # -O d writes d/in.npy: the model, through a link
+    assert_user_error(run("correct", "-m", sub / "in.npy", pts, "-O", sub),
+                      r"output '.*d/in.npy' is the -m MODEL")
+    assert_user_error(run("correct", "-m", m, pts, m, "--in-place"),
+                      r"output '.*cal.npy' is the -m MODEL")
+    assert _bytes(m, pts) == before
+    assert not [p for p in tmp_path.rglob("*") if ".part" in p.name]
+
+
+def test_in_place_on_a_link_corrects_its_target(model_file: Path, tmp_path: Path) -> None:
+    """--in-place on a symbolic link (and an OUTPUT or -o MODEL that is one) writes the file
+    the link points to; the link stays a link; the target keeps its permission bits."""
+    model = clinterp.load_model(model_file)
+    xyz = np.random.default_rng(8).uniform([-100, -100, 200], [100, 100, 400], (300, 3))
+    real = tmp_path / "store"
+    real.mkdir()
+    target = real / "pts.npy"
+    np.save(target, xyz)
+    target.chmod(0o640)
+    link = tmp_path / "pts.npy"
+    link.symlink_to(os.path.relpath(target, tmp_path))
+    r = run("correct", "-m", model_file, link, "--in-place")
+    assert r.returncode == 0, r.stderr
+    assert link.is_symlink() and os.readlink(link) == os.path.relpath(target, tmp_path)
+    np.testing.assert_array_equal(np.load(target), model.correct(xyz))
+    assert target.stat().st_mode & 0o777 == 0o640
+    # an OUTPUT that is a link (to a file there or not yet there) is written through
+    out_target = real / "out.npy"
+    (tmp_path / "out.npy").symlink_to(out_target)
+    r = run("correct", "-m", model_file, tmp_path / "pts.npy", tmp_path / "out.npy")
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "out.npy").is_symlink()
+    np.testing.assert_array_equal(np.load(out_target), model.correct(model.correct(xyz)))
+    # -o MODEL through a link
+    (tmp_path / "m.npz").symlink_to(real / "m.npz")
+    np.save(tmp_path / "tru.npy", xyz + 0.5)
+    r = run("fit", target, tmp_path / "tru.npy", "-o", tmp_path / "m.npz", "--degree", "1",
+            "--folds", "0")
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "m.npz").is_symlink()
+    assert clinterp.load_model(real / "m.npz").degree == (1, 1, 1)
+    assert sorted(p.name for p in real.iterdir()) == ["m.npz", "out.npy", "pts.npy"]
+
+
+@pytest.mark.parametrize("role", ["model", "input"])
+def test_fifo_is_refused_at_once(model_file: Path, tmp_path: Path, role: str) -> None:
+    """A FIFO as -m MODEL or as the INPUT would block forever in open(): refused at once."""
+    fifo = tmp_path / ("f.npz" if role == "model" else "f.npy")
+    os.mkfifo(fifo)
+    pts = tmp_path / "in.npy"
+    np.save(pts, np.zeros((4, 3)))
+    args = (["-m", fifo, pts, tmp_path / "o.npy"] if role == "model"
+            else ["-m", model_file, fifo, tmp_path / "o.npy"])
+    r = run("correct", *args)  # run() has a timeout: a hang fails the test
+    assert_user_error(r, r"cannot load model .*f\.npz: not a regular file \(a FIFO\)"
+                      if role == "model" else r"input '.*f\.npy' is not a regular file")
+    assert not (tmp_path / "o.npy").exists()
+
+
+@pytest.mark.parametrize(("message", "cli_text"), [
+    ("output 'a.npy' is the input file; pass in_place=True to replace it",
+     "output 'a.npy' is the input file; pass --in-place to replace it"),
+    ("... offset 0.0 (that holds [-1, 1]); pass new_offset=True to give the output a new offset",
+     "... offset 0.0 (that holds [-1, 1]); pass --new-offset to give the output a new offset"),
+    ("use outside='clamp', outside='extrapolate' or outside=\"raise\", or write a float format",
+     "use --outside clamp, --outside extrapolate or --outside raise, or write a float format"),
+    ("has normals but no correct_normals() method; pass normals=False to copy them",
+     "has normals but no correct_normals() method; pass --keep-normals to copy them"),
+    ("correct(return_outside=True) counts them", "correct(return_outside=True) counts them"),
+])
+def test_cli_spelling(message: str, cli_text: str) -> None:
+    assert cli.cli_spelling(message) == cli_text
+
+
+def test_cli_errors_name_options_not_parameters(model_file: Path, tmp_path: Path) -> None:
+    """Errors raised by the library name its parameters; the command shows its own options,
+    in the one-file mode and in the many-files summary."""
+    f = tmp_path / "a.npy"
+    np.save(f, np.random.default_rng(2).uniform([-100, -100, 200], [100, 100, 400], (20, 3)))
+    r = run("correct", "-m", model_file, f, tmp_path / "o.las", "--outside", "nan")
+    assert_user_error(r, r"use --outside clamp, --outside extrapolate or --outside raise")
+    assert "outside='" not in r.stderr
+    far = tmp_path / "far.npy"
+    np.save(far, [[1e4, 0, 0]])
+    r = run("correct", "-m", model_file, f, far, "-O", tmp_path / "o", "--outside", "raise",
+            "--serial", "-j", "1")
+    assert r.returncode == 1
+    failed = [line for line in r.stdout.splitlines() if line.startswith("FAILED")]
+    assert len(failed) == 1 and "far.npy" in failed[0], r.stdout
+    assert failed[0].endswith("outside the model's box, the first at row 0 (--outside raise)")
+    assert "outside='" not in failed[0]

@@ -322,7 +322,8 @@ def test_nan_into_integer_coordinates_is_refused_first(tmp_path: Path, src_ext: 
     else:
         src = make_las(tmp_path / f"in{src_ext}", "1.2", 1, n=200, offsets=(0.0, 0.0, 0.0))
     m = Counting()
-    with pytest.raises(ValueError, match=match + r".*outside='clamp' \(--outside clamp\).* or "
+    with pytest.raises(ValueError, match=match + r".*outside='clamp', outside='extrapolate' or "
+                                                 r"outside='raise', or "
                                                  r"write a float format") as ei:
         cio.correct_file(m, src, tmp_path / f"out{out_ext}", outside="nan")
     assert str(tmp_path / f"out{out_ext}") in str(ei.value)
@@ -408,11 +409,11 @@ def _cli_case(d: Path, case: str) -> tuple[list[str], str]:
     if case == "nan-las":
         np.save(d / "in.npy", RNG.uniform(-100, 100, (30, 3)))
         return [str(d / "in.npy"), str(d / "out.las"), "--outside", "nan"], \
-            r"out\.las': outside='nan' cannot be stored in LAS/LAZ .*--outside clamp"
+            r"out\.las': --outside nan cannot be stored in LAS/LAZ .*--outside clamp"
     assert case == "nan-ply"
     _int_ply(d / "in.ply", RNG.uniform(-100, 100, (30, 3)))
     return [str(d / "in.ply"), str(d / "out.ply"), "--outside", "nan"], \
-        r"out\.ply': outside='nan' cannot be stored in this PLY file's integer coordinates"
+        r"out\.ply': --outside nan cannot be stored in this PLY file's integer coordinates"
 
 
 @pytest.mark.parametrize("case", ["vlrs", "random", "more-points", "truncated", "csv-utf8",

@@ -122,16 +122,20 @@ def _run_cli(*args: str, **kw) -> subprocess.Popen:
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
 
 
-@pytest.mark.parametrize(("sig", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)],
-                         ids=["SIGINT", "SIGTERM"])
+@pytest.mark.parametrize(("sig", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143),
+                                           (signal.SIGHUP, 129), (signal.SIGQUIT, 131)],
+                         ids=["SIGINT", "SIGTERM", "SIGHUP", "SIGQUIT"])
 def test_signal_leaves_nothing(tmp_path: Path, model, sig: int, code: int) -> None:
     model.save(tmp_path / "m.npz")
     np.save(tmp_path / "a.npy", RNG.uniform(-190, 190, (1_500_000, 3)))
     out = tmp_path / "out"
     out.mkdir()
+    def default_action() -> None:  # a background shell starts its jobs with SIGQUIT ignored
+        signal.signal(sig, signal.SIG_DFL)
+
     # text output is slow (~1 M points/s): the signal arrives mid-stream
     p = _run_cli("correct", "-m", str(tmp_path / "m.npz"), str(tmp_path / "a.npy"),
-                 str(out / "b.xyz"), "--chunk", "50000")
+                 str(out / "b.xyz"), "--chunk", "50000", preexec_fn=default_action)
     deadline = time.monotonic() + 60
     while not list(out.glob(".*part*")):
         assert p.poll() is None, p.communicate()
@@ -141,13 +145,43 @@ def test_signal_leaves_nothing(tmp_path: Path, model, sig: int, code: int) -> No
     p.send_signal(sig)
     _, err = p.communicate(timeout=60)
     assert p.returncode == code, err
-    assert ("terminated" if sig == signal.SIGTERM else "interrupted") in err
+    if sig == signal.SIGINT:
+        assert err.strip() == "clinterp correct: interrupted"
+    else:
+        assert err.strip() == f"clinterp correct: terminated ({signal.Signals(sig).name})"
     assert list(out.iterdir()) == []
 
 
-def test_signal_stops_the_workers_and_leaves_nothing(tmp_path: Path, model) -> None:
-    """SIGTERM to the many-files command while its workers write: each worker deletes its
-    temporary file; no partial output appears (a file finished before the signal is whole)."""
+def test_nohup_keeps_running(tmp_path: Path, model) -> None:
+    """Under ``nohup`` (SIGHUP ignored by the parent) a hang-up does not stop the run."""
+    model.save(tmp_path / "m.npz")
+    x = RNG.uniform(-190, 190, (300_000, 3))
+    np.save(tmp_path / "a.npy", x)
+    out = tmp_path / "b.xyz"
+
+    def ignore_hup() -> None:
+        signal.signal(signal.SIGHUP, signal.SIG_IGN)
+
+    p = _run_cli("correct", "-m", str(tmp_path / "m.npz"), str(tmp_path / "a.npy"), str(out),
+                 "--chunk", "20000", preexec_fn=ignore_hup)
+    deadline = time.monotonic() + 60
+    while not list(tmp_path.glob(".*part*")):
+        assert p.poll() is None, p.communicate()
+        assert time.monotonic() < deadline
+        time.sleep(0.01)
+    p.send_signal(signal.SIGHUP)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 0, err
+    assert len(cio.read_points(out)) == len(x)
+
+
+@pytest.mark.parametrize("how", ["SIGTERM to the command", "SIGHUP to the process group",
+                                 "SIGINT to the process group"])
+def test_signal_stops_the_workers_and_leaves_nothing(tmp_path: Path, model, how: str) -> None:
+    """SIGTERM to the many-files command while its workers write, or a hang-up or Ctrl-C of the
+    whole process group (the workers get the signal too, then the parent's SIGTERM while they
+    clean up): each worker deletes its temporary file; no partial output appears (a file
+    finished before the signal is whole)."""
     model.save(tmp_path / "m.npz")
     names = []
     for i in range(2):  # text is slow to read and write: the signal arrives mid-file
@@ -155,16 +189,27 @@ def test_signal_stops_the_workers_and_leaves_nothing(tmp_path: Path, model) -> N
         names.append(str(tmp_path / f"t{i}.xyz"))
     out = tmp_path / "out"
     p = _run_cli("correct", "-m", str(tmp_path / "m.npz"), *names, "-O", str(out), "-j", "2",
-                 "--chunk", "20000")
+                 "--chunk", "20000", start_new_session=True)
     deadline = time.monotonic() + 120
-    while not (out.exists() and len(list(out.glob(".*part*"))) >= 2):
+    # both workers writing (a non-empty temporary file: past the kernel build, during which a
+    # signal waits for the compiler to return)
+    while not (out.exists() and len([q for q in out.glob(".*part*")
+                                     if q.stat().st_size > 0]) >= 2):
         assert p.poll() is None, p.communicate()
         assert time.monotonic() < deadline
         time.sleep(0.01)
-    p.send_signal(signal.SIGTERM)
+    if how.startswith("SIGTERM"):
+        p.send_signal(signal.SIGTERM)
+        code = 143
+    else:
+        sig = signal.SIGHUP if "SIGHUP" in how else signal.SIGINT
+        os.killpg(p.pid, sig)
+        code = 128 + sig
     _, err = p.communicate(timeout=60)
-    assert p.returncode == 143, err
-    time.sleep(0.5)  # the workers' own clean-up
+    assert p.returncode == code, err
+    deadline = time.monotonic() + 60  # the workers' own clean-up (slow on a loaded machine)
+    while [q for q in out.iterdir() if ".part" in q.name] and time.monotonic() < deadline:
+        time.sleep(0.05)
     assert not [q.name for q in out.iterdir() if ".part" in q.name]
     for q in out.iterdir():  # anything there was finished before the signal
         assert len(cio.read_points(q)) == 400_000

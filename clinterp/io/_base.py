@@ -17,6 +17,8 @@ from typing import Any, BinaryIO
 
 import numpy as np
 
+from .._validate import write_through
+
 __all__ = [
     "DEFAULT_FILE_CHUNK",
     "FORMATS",
@@ -369,7 +371,8 @@ def check_writable(path: str | os.PathLike, name: str) -> Path:
     """``path`` as a Path, after checking that its folder exists and is writable and that it is
     not a folder itself."""
     out = Path(path)
-    parent = out.parent if str(out.parent) else Path(".")
+    real = write_through(out)
+    parent = real.parent if str(real.parent) else Path(".")
     if not parent.is_dir():
         raise FileNotFoundError(f"{name} directory {str(parent)!r} does not exist")
     if not os.access(parent, os.W_OK):
@@ -397,7 +400,7 @@ class AtomicOutput:
     """
 
     def __init__(self, target: Path, like: Path | None = None) -> None:
-        self.target = target
+        self.target = write_through(target)  # a link: its target is replaced, the link stays
         self.like = like
         self.tmp = self.name_for(target)
         self.mode = 0o644

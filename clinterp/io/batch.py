@@ -17,7 +17,6 @@ import hashlib
 import multiprocessing
 import os
 import queue
-import signal
 import sys
 import threading
 import time
@@ -27,6 +26,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from .. import _signals
 from ._base import check_output, check_readable, file_format, optional, same_file
 from .pipeline import CorrectionResult, correct_file
 
@@ -156,18 +156,15 @@ def pocl_cache_slot(root: Path | None = None) -> Path:
     raise RuntimeError(f"no free PoCL cache slot under {root}")  # pragma: no cover
 
 
-def _terminate(signum: int, frame: Any) -> None:
-    raise KeyboardInterrupt(f"signal {signum}")
-
-
 def _init_worker(progress: Any, threads: int, cache_root: str | None) -> None:
-    """Worker set-up: its own PoCL cache, its share of the cores, SIGTERM as an interrupt."""
+    """Worker set-up: its own PoCL cache, its share of the cores, SIGTERM/SIGHUP/SIGQUIT as an
+    interrupt (the task removes its temporary file)."""
     global _PROGRESS
     _PROGRESS = progress
     pocl_cache_slot(Path(cache_root) if cache_root else None)
     for var in ("POCL_MAX_PTHREAD_COUNT", "POCL_CPU_MAX_CU_COUNT", "RAYON_NUM_THREADS"):
         os.environ.setdefault(var, str(threads))
-    signal.signal(signal.SIGTERM, _terminate)
+    _signals.install()
 
 
 def _plan(inputs: Sequence[str | os.PathLike], output_dir: str | os.PathLike | None,
@@ -196,7 +193,7 @@ def _plan(inputs: Sequence[str | os.PathLike], output_dir: str | os.PathLike | N
         seen[dst] = src
         if same_file(src, dst) and not in_place:
             raise ValueError(f"output {str(dst)!r} is the input file; pass in_place=True "
-                             "(--in-place) to replace it")
+                             "to replace it")
         pairs.append((src, dst))
     if out_dir is not None:
         out_dir.mkdir(parents=True, exist_ok=True)

@@ -529,7 +529,7 @@ def _encode(xyz: np.ndarray, ints: np.ndarray, scales: np.ndarray, offsets: np.n
                 f"scale {scales[j]}, offset {offsets[j]} (that holds "
                 f"[{-(2**31) * scales[j] + offsets[j]:.6g}, "
                 f"{(2**31 - 1) * scales[j] + offsets[j]:.6g}]); pass new_offset=True "
-                "(--new-offset) to give the output a new offset",
+                "to give the output a new offset",
                 axis=j, lo=float(vals[0]), hi=float(vals[1]),
             )
         np.copyto(ints[:, j], t, casting="unsafe")

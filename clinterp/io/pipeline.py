@@ -510,7 +510,7 @@ def correct_file(
     same = same_file(src, out)
     if same and not in_place:
         raise ValueError(
-            f"output {str(out)!r} is the input file; pass in_place=True (--in-place) to replace it"
+            f"output {str(out)!r} is the input file; pass in_place=True to replace it"
         )
     if outside == "nan" and out_fmt == "las":
         raise ValueError(
@@ -558,7 +558,7 @@ def _corrected_bounds(model: Any, src: Path, src_fmt: str, chunk: int, outside: 
 
 
 #: what to do instead of outside="nan" into integer coordinates
-_NAN_HINT = ("use outside='clamp' (--outside clamp), 'extrapolate' or 'raise', or write a "
+_NAN_HINT = ("use outside='clamp', outside='extrapolate' or outside='raise', or write a "
              "float format (.npy, .csv/.txt/.xyz, or .ply from a non-PLY input)")
 
 
@@ -624,7 +624,7 @@ def _run(model: Any, src: Path, src_fmt: str, out: Path, out_fmt: str, same: boo
             if not callable(getattr(model, "correct_normals", None)):
                 raise TypeError(
                     f"{src} has normals (nx, ny, nz) but the model ({type(model).__name__}) "
-                    "has no correct_normals() method; pass normals=False (--keep-normals) to "
+                    "has no correct_normals() method; pass normals=False to "
                     "copy them unchanged")
             box = getattr(model, "box", None)
         chunks: Iterator[Chunk]
