@@ -52,6 +52,8 @@ AGREE = {"float32": 1e-4, "float64": 1e-9}
 
 #: the targets of the issue (float32, 1e7 points, end-to-end)
 TARGET_N = 10_000_000
+#: below this size a run measures start-up costs, not throughput: targets are not judged there
+JUDGE_MIN_N = 1_000_000
 
 NA_ERRORS = (ImportError, AttributeError, NotImplementedError)
 
@@ -476,8 +478,9 @@ def targets(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     """Check the issue's targets against measured rows.
 
     Each target is judged at n = 1e7 when that size was run, else at the largest size run
-    (then ``note`` says so: small sizes are not representative). Cases absent from ``rows``
-    get no target lines.
+    (then ``note`` says so: small sizes are not representative). Below ``JUDGE_MIN_N`` points
+    (``--tiny``) the value is shown but not judged (``ok`` None, mark ``[----]``). Cases absent
+    from ``rows`` get no target lines.
 
     Returns
     -------
@@ -504,6 +507,9 @@ def targets(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
             return
         ok = None if value is None or not math.isfinite(value) else bool(value >= want)
         note = "" if r is None or r["n"] == TARGET_N else f"at n={r['n']}, not 1e7"
+        if r is not None and r["n"] < JUDGE_MIN_N:
+            ok = None
+            note = f"not judged: n={r['n']} < {JUDGE_MIN_N:.0e}, targets are for 1e7"
         out.append({"type": "target", "target": name, "value": value, "want": want,
                     "unit": unit, "ok": ok, "note": note})
 
@@ -655,7 +661,8 @@ def format_targets(tg: Sequence[dict[str, Any]]) -> str:
     Returns
     -------
     str
-        One ``[PASS]``/``[FAIL]``/``[n/a ]`` line per target.
+        One ``[PASS]``/``[FAIL]``/``[n/a ]`` line per target (``[----]``: measured at a size
+        too small to judge).
     """
     lines = []
     for t in tg:
@@ -664,7 +671,7 @@ def format_targets(tg: Sequence[dict[str, Any]]) -> str:
         else:
             v = t["value"]
             val = f"{v / 1e6:.1f} M" if t["unit"] == "pts/s" else f"{v:.2f}"
-            mark = "PASS" if t["ok"] else "FAIL"
+            mark = "----" if t["ok"] is None else "PASS" if t["ok"] else "FAIL"
         want = f"{t['want'] / 1e6:.0f} M" if t["unit"] == "pts/s" else f"{t['want']:g}"
         note = f"  ({t['note']})" if t["note"] else ""
         lines.append(f"  [{mark}] {t['target']}: {val} (want >= {want} {t['unit']}){note}")

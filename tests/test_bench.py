@@ -286,6 +286,20 @@ def test_targets_judge_measured_rows() -> None:
     assert "[n/a ] bspline3 f32 e2e" in text
 
 
+def test_targets_not_judged_at_tiny_sizes() -> None:
+    """A --tiny run (300 points) measures start-up, not throughput: its values are shown but
+    no target is marked PASS or FAIL."""
+    rows = [_row("tensor5", "float32", 300, 0.6e6, 40e6), _row("tensor5", "float64", 300,
+                                                                0.7e6, 35e6)]
+    tg = {t["target"]: t for t in bench_run.targets(rows)}
+    assert tg and all(t["ok"] is None for t in tg.values())
+    assert tg["tensor5 f32 e2e"]["value"] == 0.6e6
+    assert "not judged: n=300" in tg["tensor5 f32 e2e"]["note"]
+    text = bench_run.format_targets(list(tg.values()))
+    assert "[FAIL]" not in text and "[PASS]" not in text
+    assert "[----] tensor5 f32 e2e: 0.6 M" in text
+
+
 def test_cli_rejects_bad_arguments(capsys: pytest.CaptureFixture[str]) -> None:
     bad = [
         (["--cases", "nope"], r"--cases: unknown \['nope'\]; choose from bspline3"),
@@ -433,6 +447,7 @@ def test_tiny_run(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert bench_run.main(argv) == 0
     out = capsys.readouterr().out
     assert "probe: multiply-add peak" in out and "targets (float32, n=1e7" in out
+    assert "[FAIL]" not in out and "[PASS]" not in out and "[----] tensor5 f32 e2e" in out
     recs = [json.loads(line) for line in js.read_text().splitlines()]
     kinds = [r["type"] for r in recs]
     assert kinds[0] == "env" and kinds[1] == "probe"
