@@ -377,7 +377,7 @@ def test_cli_scheduler_local_terminated(file_model: Any, tmp_path: Path) -> None
         proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 143, err
-    assert err.strip().splitlines()[-1] == "clinterp correct: terminated"
+    assert err.strip().splitlines()[-1] == "clinterp correct: terminated (SIGTERM)"
     assert _hidden(out) == []
     for q in out.iterdir():
         assert len(cio.read_points(q)) == 600_000
