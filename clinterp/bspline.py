@@ -4,12 +4,17 @@ The public class behaves like :class:`scipy.interpolate.BSpline` (standard knot 
 ``len(t) == n + k + 1``, results shaped ``x.shape + c.shape[1:]``, ``extrapolate=``); evaluation
 runs de Boor's algorithm in ``kernels/bspline.cl`` (``backend="opencl"``, the default) or the
 pure-numpy reference :func:`clinterp.reference.bspline.bspline_evaluate` (``backend="numpy"``).
+
+Rational splines (NURBS, ``w=``) are evaluated homogeneously in the same kernel (one more value
+column, one division per value at the end); ``extrapolate="periodic"`` maps the points in the
+kernel. Antiderivatives, definite integrals and knot insertion are float64 host computations
+(:mod:`clinterp.reference.bspline`).
 """
 
 from __future__ import annotations
 
 import warnings
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -18,11 +23,21 @@ from . import engine
 from ._validate import as_real_array, check_backend, check_int, result_dtype
 from .reference.bspline import (
     MAX_DEGREE,
+    _check_limit,
     _check_spline,
+    _integrate,
+    bspline_antiderivative_coefficients,
     bspline_derivative_coefficients,
     bspline_evaluate,
+    bspline_insert_knot,
+    check_extrapolate,
+    check_weights,
     farin_to_standard_knots,
+    rational_quotient_rule,
 )
+
+if TYPE_CHECKING:
+    import scipy.sparse
 
 __all__ = ["MAX_DEGREE", "MAX_KERNEL_VALUE_SIZE", "BSpline", "bspline_evaluate_cl",
            "farin_to_standard_knots"]
@@ -50,14 +65,9 @@ _FORCE_GENERIC = False
 _FORCE_PAIRS = False
 
 
-def _check_extrapolate(extrapolate: Any) -> bool:
-    if extrapolate == "periodic":
-        raise ValueError("extrapolate='periodic' is not supported; use True or False")
-    if not isinstance(extrapolate, (bool, np.bool_)):
-        raise TypeError(
-            f"extrapolate must be True or False, got {extrapolate!r} ({type(extrapolate).__name__})"
-        )
-    return bool(extrapolate)
+def _check_extrapolate(extrapolate: Any) -> bool | str:
+    """True, False or "periodic" (see :func:`clinterp.reference.bspline.check_extrapolate`)."""
+    return check_extrapolate(extrapolate)
 
 
 def _nonempty_range(t: np.ndarray, k: int) -> tuple[int, int] | None:
@@ -168,8 +178,9 @@ def bspline_evaluate_cl(
     k: int,
     x: ArrayLike,
     nu: int = 0,
-    extrapolate: bool = True,
+    extrapolate: bool | str = True,
     *,
+    w: ArrayLike | None = None,
     device: Any = None,
     chunk: int | None = None,
     stats: dict | None = None,
@@ -192,21 +203,28 @@ def bspline_evaluate_cl(
         Knots, non-decreasing.
     c : array_like, shape (n, ...)
         Coefficients; trailing axes are the value shape, of any size up to
-        :data:`MAX_KERNEL_VALUE_SIZE` values (with ``n * size < 2**31``).
+        :data:`MAX_KERNEL_VALUE_SIZE` values (with ``n * size < 2**31``; one less for a
+        rational spline).
     k : int
         Degree, ``0 <= k <= MAX_DEGREE`` (a compile-time constant of the kernel).
     x : array_like
         Points, any shape, finite, in any order.
     nu : int
         Derivative order, ``>= 0``.
-    extrapolate : bool
-        Extend the end pieces outside ``[t_k, t_n]`` (True) or return NaN there (False).
+    extrapolate : bool or "periodic"
+        Extend the end pieces outside ``[t_k, t_n]`` (True), return NaN there (False), or map
+        ``x`` to ``t_k + (x - t_k) % (t_n - t_k)`` first (``"periodic"``, in the kernel).
+    w : array_like, shape (n,), optional
+        Weights of a rational spline (NURBS), finite, ``> 0``, used in float64: the homogeneous
+        coefficients ``(w_j c_j, w_j)`` are formed in float64 and rounded once to the
+        computation dtype.
     device : optional
         Anything :func:`clinterp.engine.get_runtime` accepts.
     chunk : int, optional
         Points per kernel launch (results do not depend on it).
     stats : dict, optional
-        Filled by :func:`clinterp.engine.launch` (``kernel_s``, ``chunks``, ``chunk``).
+        Filled by :func:`clinterp.engine.launch` (``kernel_s``, ``chunks``, ``chunk``; for a
+        rational derivative, of its last launch).
 
     Returns
     -------
@@ -229,34 +247,108 @@ def bspline_evaluate_cl(
 
     Outside the base interval (``extrapolate=True``) the de Boor weights leave [0, 1] and no
     such bound holds.
+
+    Rational (``w`` given), ``nu = 0``: the kernel evaluates the numerator ``A`` and the weight
+    ``W = sum w_j N_j >= min w`` with the bound above each and divides, so
+    ``|error| <= N eps (max|w c| + |C| max w) / W + eps/2 |C|``. ``nu > 0``: the homogeneous
+    spline's derivatives ``0..nu`` are evaluated by the kernel (one launch each, ``DIM + 1``
+    values) and combined on the host in float64 by the quotient rule
+    (:func:`~clinterp.reference.bspline.rational_quotient_rule`); each term's error propagates
+    through ``C^(j) = (A^(j) - sum binom(j, i) W^(i) C^(j-i)) / W``.
+
+    Periodic: float64 maps exactly as scipy does (``fmod`` is exact; the same three roundings).
+    float32 maps ``x`` with ``lo = fl32(t_k)`` and ``per = fl32(t_n - t_k)``: the mapped point is
+    off by at most ``|dx| <= eps32 * (|x - t_k| + |t_k| + per)`` (the rounding of ``x - lo``,
+    the period's rounding times the ``|x - t_k| / per`` periods, the final addition), so the
+    value error grows by ``max|S'| * |dx|``: far outside (``|x| = 1000 per``) the float32 map
+    alone costs about ``1e-4 per * max|S'|``, and beyond ``|x - t_k| ~ per / eps32`` the
+    float32 points themselves are coarser than the period (use float64 there). Near the ends
+    of the period a non-periodic spline jumps between its end values, so a ``dx`` there can
+    pick the other end.
     """
     t, c, k = _check_spline(t, c, k)
     nu = check_int(nu, "nu", 0)
     extrapolate = _check_extrapolate(extrapolate)
+    n = t.size - k - 1
+    if w is not None:
+        w = check_weights(w, n)
     x = as_real_array(x, "x")
     if chunk is not None:
         chunk = check_int(chunk, "chunk", 1)
     dt = result_dtype(x, c)
     rt = engine.get_runtime(device)
     rt.check_dtype(dt)
-    n = t.size - k - 1
     vshape = c.shape[1:]
     dim = int(np.prod(vshape, dtype=np.int64))
-    lo, hi = t[k], t[n]
-    td, cd, kd = bspline_derivative_coefficients(t, c, k, nu)
     flat = np.ascontiguousarray(x.reshape(-1), dtype=dt)
     if dim == 0 or flat.size == 0:
         if stats is not None:
             stats.update(kernel_s=0.0, chunks=0, chunk=0)
         return np.zeros(x.shape + vshape, dtype=dt)
-    _check_kernel_values(cd.shape[0], dim, c.shape)
+    rows = n if w is not None else (n - nu if nu <= k else 1)  # of the evaluated spline
+    _check_kernel_values(rows, dim + (w is not None), c.shape)
+    if w is None:
+        out = _launch(rt, dt, t, c.reshape(n, dim), k, nu, flat, extrapolate, False, chunk,
+                      stats)
+    else:
+        ch = np.concatenate([c.reshape(n, dim).astype(np.float64) * w[:, None], w[:, None]],
+                            axis=1)
+        if nu == 0:  # homogeneous de Boor and the division, in one kernel
+            out = _launch(rt, dt, t, ch, k, 0, flat, extrapolate, True, chunk, stats)
+        else:  # derivatives 0..nu of (A, W) from the kernel, the quotient rule on the host
+            hs = []
+            for j in range(nu + 1):
+                if j > k:
+                    hs.append(np.zeros((flat.size, dim + 1)))
+                    continue
+                hs.append(_launch(rt, dt, t, ch, k, j, flat, extrapolate, False, chunk,
+                                  stats).astype(np.float64))
+            out = rational_quotient_rule([h[:, :-1] for h in hs], [h[:, -1] for h in hs])
+            out = out.astype(dt)
+    if extrapolate is False and dt != np.float64:
+        # the kernel compares against lo/hi rounded to dt; apply the exact float64 rule
+        outside = (flat < t[k]) | (flat > t[n])
+        out[outside] = np.nan
+    return out.reshape(x.shape + vshape)
+
+
+def _launch(
+    rt: engine.Runtime,
+    dt: np.dtype,
+    t: np.ndarray,
+    c: np.ndarray,
+    k: int,
+    nu: int,
+    flat: np.ndarray,
+    extrapolate: bool | str,
+    rational: bool,
+    chunk: int | None,
+    stats: dict | None,
+) -> np.ndarray:
+    """One launch of ``bspline_eval`` on validated inputs: the ``nu``-th derivative of the spline
+    ``(t, c, k)``, ``c`` of shape (n, cols), at ``flat``; ``rational``: the last column of ``c``
+    is the weight and the kernel returns ``cols - 1`` values divided by it."""
+    n = t.size - k - 1
+    lo, hi = t[k], t[n]
+    periodic = extrapolate == "periodic"
+    td, cd, kd = bspline_derivative_coefficients(t, c, k, nu)
+    cols = cd.shape[1]
+    dim = cols - int(rational)
     defines = {"K": kd, "DIM": dim,
                "PPI": _PPI[dt.itemsize] if rt.variant == "lanes" else 1}
+    if rational:
+        defines["BSP_RATIONAL"] = 1
+    if periodic:
+        defines["BSP_PERIODIC"] = 1
     if dt == np.float64:
         tr = np.ascontiguousarray(td)
         tv, knots = tr, [tr]
     else:  # compensated pairs, see kernels/bspline.cl
-        thi, tlo, tv = _knot_pairs(td, nu if nu <= k else 0)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            thi, tlo, tv = _knot_pairs(td, nu if nu <= k else 0)
+        for wm in caught:  # named at the caller of bspline_evaluate_cl, as before _launch
+            warnings.warn(wm.message, wm.category, stacklevel=3)
         tr = np.ascontiguousarray(thi)
         # knots exact in float32 (all tlo = 0): the plain kernel gives the same bits, faster
         pairs = bool(tlo.any()) or _FORCE_PAIRS
@@ -270,11 +362,21 @@ def bspline_evaluate_cl(
         )
     first, last = rng
     tab, win, inv = _search_table(tv, kd, first, last, dt, origin=float(tr[kd]))
-    cr = np.ascontiguousarray(cd.reshape(cd.shape[0], dim), dtype=dt)
+    cr = np.ascontiguousarray(cd, dtype=dt)
     ppi = defines["PPI"]
     if _FORCE_GENERIC:
         defines["BSP_GENERIC"] = 1
     prog = rt.program("bspline", dt, defines)
+    scalars = [
+        np.int32(tab.size),
+        np.int32(win),
+        np.int32(True if periodic else extrapolate),
+        dt.type(tr[kd]),
+        dt.type(tr[tr.size - kd - 1]),
+        inv,
+    ]
+    if periodic:  # the period, rounded once (float64: scipy's t[n] - t[k])
+        scalars.append(dt.type(hi - lo))
     (out,) = engine.launch(
         rt,
         prog,
@@ -283,31 +385,21 @@ def bspline_evaluate_cl(
         inputs=[flat],
         outputs=[((dim,), dt)],
         consts=[*knots, cr, tab],
-        scalars=[
-            np.int32(tab.size),
-            np.int32(win),
-            np.int32(extrapolate),
-            dt.type(tr[kd]),
-            dt.type(tr[tr.size - kd - 1]),
-            inv,
-        ],
+        scalars=scalars,
         chunk=chunk,
         points_per_item=ppi,
         local_size=rt.local_size(_LOCAL_SIZE),
         stats=stats,
     )
-    if not extrapolate and dt != np.float64:
-        # the kernel compares against lo/hi rounded to dt; apply the exact float64 rule
-        outside = (flat < lo) | (flat > hi)
-        out[outside] = np.nan
-    return out.reshape(x.shape + vshape)
+    return out
 
 
 class BSpline:
     """A B-spline curve ``S(x) = sum_j c_j N_{j,k}(x)``, evaluated on an OpenCL device.
 
     Mirrors :class:`scipy.interpolate.BSpline` in the standard knot convention (ERRATA 2):
-    ``n`` coefficients, ``n + k + 1`` knots, base interval ``[t_k, t_n]``.
+    ``n`` coefficients, ``n + k + 1`` knots, base interval ``[t_k, t_n]``. With weights ``w``
+    it is the rational spline (NURBS) ``C(x) = sum w_j c_j N_j(x) / sum w_j N_j(x)``.
 
     Parameters
     ----------
@@ -315,10 +407,20 @@ class BSpline:
         Knots, non-decreasing, no knot repeated more than ``k + 1`` times, ``t[k] < t[n]``.
     c : array_like, shape (n, ...)
         Coefficients; trailing axes are the value shape (a 3-D curve has ``c.shape == (n, 3)``).
+        For a NURBS curve, the control points themselves (not ``w c``).
     k : int
         Degree, ``0 <= k <= MAX_DEGREE`` (25).
-    extrapolate : bool
-        Default rule outside the base interval: extend the end pieces (True) or NaN (False).
+    extrapolate : bool or "periodic"
+        Default rule outside the base interval: extend the end pieces (True), NaN (False), or
+        scipy's periodic map ``t_k + (x - t_k) % (t_n - t_k)`` (``"periodic"``, also for
+        derivatives).
+    w : array_like, shape (n,), optional
+        Weights of a rational spline (NURBS), finite and ``> 0``; stored as float64 (like the
+        knots). Evaluation is homogeneous in the same kernel (rows ``(w_j c_j, w_j)``, one
+        division per value); ``s(x, nu)`` gives rational derivatives by the quotient rule.
+        :meth:`derivative`, :meth:`antiderivative` and :meth:`integrate` raise
+        :class:`NotImplementedError` for a rational spline (its derivative or integral is not a
+        spline); :meth:`insert_knot` works in homogeneous space.
     backend : {"opencl", "numpy"}
         Default implementation: the OpenCL kernel or the numpy reference.
     device : optional
@@ -332,7 +434,9 @@ class BSpline:
         Coefficients (float32 stays float32, anything else is float64).
     k : int
         Degree.
-    extrapolate : bool
+    w : ndarray or None
+        Weights (float64), None for a non-rational spline.
+    extrapolate : bool or str
         Default out-of-range rule.
     backend : str
         Default backend.
@@ -347,6 +451,14 @@ class BSpline:
     >>> s = BSpline(t, np.arange(5.0), 3)
     >>> s([0.0, 1.0, 2.0], backend="numpy")
     array([0., 2., 4.])
+
+    A quarter of the unit circle as a degree-2 NURBS curve:
+
+    >>> q = BSpline([0, 0, 0, 1, 1, 1], [[1, 0], [1, 1], [0, 1]], 2,
+    ...             w=[1, np.sqrt(0.5), 1], backend="numpy")
+    >>> p = q(np.linspace(0, 1, 5))
+    >>> bool(np.allclose(np.hypot(p[:, 0], p[:, 1]), 1))
+    True
     """
 
     def __init__(
@@ -354,17 +466,42 @@ class BSpline:
         t: ArrayLike,
         c: ArrayLike,
         k: int,
-        extrapolate: bool = True,
+        extrapolate: bool | str = True,
         *,
+        w: ArrayLike | None = None,
         backend: str = "opencl",
         device: Any = None,
     ) -> None:
         self.t, self.c, self.k = _check_spline(t, c, k)
-        self.extrapolate = _check_extrapolate(extrapolate)
+        self.extrapolate: bool | str = _check_extrapolate(extrapolate)
+        self.w: np.ndarray | None = (
+            None if w is None else check_weights(w, self.t.size - self.k - 1)
+        )
         self.backend = check_backend(backend)
         self.device = device
         # (t, c, k, nu) of the spline this one is the nu-th derivative of, else None
         self._parent: tuple[np.ndarray, np.ndarray, int, int] | None = None
+        # the antiderivative's (t, c, k), cached by integrate()
+        self._anti: tuple[np.ndarray, np.ndarray, int] | None = None
+
+    @classmethod
+    def _new(
+        cls,
+        t: np.ndarray,
+        c: np.ndarray,
+        k: int,
+        like: BSpline,
+        extrapolate: bool | str | None = None,
+        w: np.ndarray | None = None,
+    ) -> BSpline:
+        """A spline from already valid (t, c, k), with ``like``'s backend and device."""
+        obj = cls.__new__(cls)
+        obj.t, obj.c, obj.k, obj.w = t, c, k, w
+        obj.extrapolate = like.extrapolate if extrapolate is None else extrapolate
+        obj.backend, obj.device = like.backend, like.device
+        obj._parent = None
+        obj._anti = None
+        return obj
 
     @classmethod
     def from_farin(
@@ -397,18 +534,48 @@ class BSpline:
         t = farin_to_standard_knots(u, D)
         return cls(t, c, D, extrapolate, backend=backend, device=device)
 
+    @classmethod
+    def design_matrix(
+        cls, x: ArrayLike, t: ArrayLike, k: int, extrapolate: bool = False
+    ) -> scipy.sparse.csr_array:
+        """The sparse B-spline design matrix ``B[i, j] = N_{j,k}(x_i)`` (scipy's classmethod).
+
+        Delegates to :func:`clinterp.interpolate.design_matrix` (a CSR matrix built by a
+        kernel); see there for the arguments, the result's format and the accuracy.
+
+        Parameters
+        ----------
+        x : array_like, shape (m,)
+            Points.
+        t : array_like, shape (n + k + 1,)
+            Knots.
+        k : int
+            Degree.
+        extrapolate : bool
+            Allow points outside the base interval (extending the end pieces).
+
+        Returns
+        -------
+        scipy.sparse.csr_array
+            Shape ``(m, n)``, ``k + 1`` stored values per row.
+        """
+        from .interpolate import design_matrix
+
+        return design_matrix(x, t, k, extrapolate=extrapolate)
+
     def __repr__(self) -> str:
+        rational = ", rational" if self.w is not None else ""
         return (
             f"BSpline(n={self.c.shape[0]}, k={self.k}, value_shape={self.c.shape[1:]}, "
             f"base=[{self.t[self.k]}, {self.t[self.t.size - self.k - 1]}], "
-            f"extrapolate={self.extrapolate}, backend={self.backend!r})"
+            f"extrapolate={self.extrapolate}, backend={self.backend!r}{rational})"
         )
 
     def __call__(
         self,
         x: ArrayLike,
         nu: int = 0,
-        extrapolate: bool | None = None,
+        extrapolate: bool | str | None = None,
         *,
         backend: str | None = None,
         device: Any = None,
@@ -421,8 +588,9 @@ class BSpline:
         x : array_like
             Points, any shape, finite, in any order.
         nu : int
-            Derivative order, ``>= 0`` (above ``k`` the result is 0).
-        extrapolate : bool, optional
+            Derivative order, ``>= 0`` (above ``k`` the result is 0 for a non-rational spline;
+            a rational one has derivatives of every order, by the quotient rule).
+        extrapolate : bool or "periodic", optional
             Overrides the object's rule.
         backend : {"opencl", "numpy"}, optional
             Overrides the object's backend.
@@ -448,6 +616,10 @@ class BSpline:
         the knots as compensated float32 pairs, so knots float32 cannot separate are still
         honoured (see :func:`bspline_evaluate_cl`); the numpy backend computes in float64 and
         rounds once. float64: ``|error| <= (5.5 * kd + 1.5) * eps64 * max|c|``.
+
+        Rational splines and ``extrapolate="periodic"``: see :func:`bspline_evaluate_cl` (the
+        rational bound divides by ``W(x) >= min w``; the float32 periodic map adds
+        ``max|S'| * eps32 * (|x - t_k| + |t_k| + period)``).
         """
         x = as_real_array(x, "x")
         nu = check_int(nu, "nu", 0)
@@ -461,8 +633,14 @@ class BSpline:
             t, c, k, nu0 = self._parent
             nu += nu0
         if be == "numpy":
-            return bspline_evaluate(t, c, k, x, nu, ext)
-        return bspline_evaluate_cl(t, c, k, x, nu, ext, device=dev, chunk=chunk)
+            return bspline_evaluate(t, c, k, x, nu, ext, w=self.w)
+        return bspline_evaluate_cl(t, c, k, x, nu, ext, w=self.w, device=dev, chunk=chunk)
+
+    def _no_rational(self, what: str, hint: str) -> None:
+        if self.w is not None:
+            raise NotImplementedError(
+                f"the {what} of a rational B-spline (NURBS, w given) is not a B-spline; {hint}"
+            )
 
     def derivative(self, nu: int = 1) -> BSpline:
         """The ``nu``-th derivative as a new :class:`BSpline` of degree ``k - nu``.
@@ -479,18 +657,122 @@ class BSpline:
             :func:`~clinterp.reference.bspline.bspline_derivative_coefficients` (computed in
             float64 and rounded once to the dtype of ``c``: float32 stays float32, as for every
             method that returns a new curve), same extrapolation rule, backend and device.
+
+        Raises
+        ------
+        NotImplementedError
+            For a rational spline: evaluate its derivatives with ``s(x, nu)`` instead.
         """
+        self._no_rational("derivative",
+                          "evaluate it with s(x, nu) (quotient rule, any order) instead")
         nu = check_int(nu, "nu", 0, self.k)
         td, cd, kd = bspline_derivative_coefficients(self.t, self.c, self.k, nu)
         cd = cd.astype(result_dtype(self.c), copy=False)
         # an interior knot of multiplicity k+1 gives multiplicity kd+2 here, which check_knots
         # rejects: build without re-validation and evaluate through the original spline
-        obj = BSpline.__new__(BSpline)
-        obj.t, obj.c, obj.k = td, cd, kd
-        obj.extrapolate, obj.backend, obj.device = self.extrapolate, self.backend, self.device
+        obj = BSpline._new(td, cd, kd, self)
         if self._parent is None:
             obj._parent = (self.t, self.c, self.k, nu)
         else:
             t, c, k, nu0 = self._parent
             obj._parent = (t, c, k, nu0 + nu)
         return obj
+
+    def antiderivative(self, nu: int = 1) -> BSpline:
+        """The ``nu``-th antiderivative, a :class:`BSpline` of degree ``k + nu``.
+
+        As :meth:`scipy.interpolate.BSpline.antiderivative`: knots ``t`` with ``t[0]`` and
+        ``t[-1]`` repeated once more per order, the antiderivative that is 0 at ``t[0]`` (so
+        ``s.antiderivative().derivative()`` is ``s``), an ``extrapolate="periodic"`` rule
+        becomes False (the antiderivative of a periodic spline is not periodic). Coefficients
+        from :func:`~clinterp.reference.bspline.bspline_antiderivative_coefficients` in float64,
+        rounded once to the dtype of ``c`` (scipy keeps ``len(t)`` rows, padding with copies of
+        the last; these are its first ``n + nu``).
+
+        Parameters
+        ----------
+        nu : int
+            Order, ``>= 0``, with ``k + nu <= MAX_DEGREE``.
+
+        Returns
+        -------
+        BSpline
+
+        Raises
+        ------
+        NotImplementedError
+            For a rational spline (its antiderivative is not a rational spline).
+        """
+        self._no_rational("antiderivative", "integrate it numerically")
+        nu = check_int(nu, "nu", 0, MAX_DEGREE - self.k)
+        ta, ca, ka = bspline_antiderivative_coefficients(self.t, self.c, self.k, nu)
+        ext = False if self.extrapolate == "periodic" else self.extrapolate
+        return BSpline._new(ta, ca.astype(result_dtype(self.c), copy=False), ka, self, ext)
+
+    def integrate(self, a: float, b: float, extrapolate: bool | str | None = None) -> np.ndarray:
+        """Definite integral from ``a`` to ``b`` (:meth:`scipy.interpolate.BSpline.integrate`).
+
+        Parameters
+        ----------
+        a, b : float
+            Limits, finite; ``b < a`` gives the negated integral from ``b`` to ``a``.
+        extrapolate : bool or "periodic", optional
+            Default: the object's rule. True integrates the extended end pieces too; False
+            integrates over the intersection of ``[a, b]`` with the base interval (0 when it
+            is empty: scipy gives 0 for scalar ``c`` but NaN for vector-valued ``c`` there);
+            ``"periodic"`` counts whole periods plus the mapped remainder.
+
+        Returns
+        -------
+        ndarray
+            Shape ``c.shape[1:]`` (0-d for scalar ``c``), the dtype of ``c`` (float32 stays
+            float32); computed in float64 on the host from the antiderivative (exact up to the
+            rounding of its coefficients and of two evaluations, about ``(k + 2) eps64``
+            relative to ``max|antiderivative|``).
+
+        Raises
+        ------
+        NotImplementedError
+            For a rational spline (no closed form; integrate ``s(x)`` numerically).
+        """
+        self._no_rational("integral", "integrate s(x) numerically (e.g. Gauss-Legendre per "
+                          "knot span)")
+        ext = self.extrapolate if extrapolate is None else _check_extrapolate(extrapolate)
+        a = _check_limit(a, "a")
+        b = _check_limit(b, "b")
+        anti = self._anti
+        if anti is None:  # computed once per object (t, c, k are not meant to change)
+            anti = self._anti = bspline_antiderivative_coefficients(
+                self.t, self.c.reshape(self.c.shape[0], -1), self.k, 1)
+        return _integrate(self.t, self.c, self.k, a, b, ext, anti)
+
+    def insert_knot(self, x: float, m: int = 1) -> BSpline:
+        """A new :class:`BSpline` with the knot ``x`` inserted ``m`` times (Boehm's algorithm).
+
+        The same curve (to rounding: about ``k`` eps relative) on a refined knot vector, as
+        :meth:`scipy.interpolate.BSpline.insert_knot` (scipy >= 1.13) with the same knots and
+        coefficients, periodic boundary conditions kept for ``extrapolate="periodic"``; a
+        rational spline is refined in homogeneous space and gets new weights. Computed in
+        float64 (:func:`~clinterp.reference.bspline.bspline_insert_knot`), the coefficients
+        rounded once to the dtype of ``c``.
+
+        Parameters
+        ----------
+        x : float
+            The new knot, in the base interval ``[t_k, t_n]`` (scipy's rule).
+        m : int
+            Multiplicity to add, ``>= 1``; the resulting multiplicity of ``x`` must be at most
+            ``k + 1`` (scipy would build the invalid knot vector).
+
+        Returns
+        -------
+        BSpline
+            Same degree, extrapolation rule, backend and device.
+        """
+        if self._parent is not None:
+            raise ValueError("insert_knot of a derivative object: call it on the spline, "
+                             "then take the derivative")
+        tt, cc, ww = bspline_insert_knot(self.t, self.c, self.k, x, m,
+                                         self.extrapolate == "periodic", w=self.w)
+        return BSpline._new(tt, cc.astype(result_dtype(self.c), copy=False), self.k, self,
+                            w=ww)

@@ -33,6 +33,18 @@
  * see common.h).
  * With PPI > 1 on an AVX-512 CPU (PoCL defines __AVX512F__) the lanes are loaded with hardware
  * gathers; -DBSP_GENERIC=1 forces the portable lane-by-lane form that other devices use.
+ *
+ * Optional features (the host passes these defines only when it needs them, so the plain build is
+ * the same program as before they existed):
+ *   BSP_RATIONAL=1  NURBS: c holds the homogeneous rows (w_j c_j, w_j), shape (n, DIM + 1); the
+ *          kernel runs de Boor on the weight column first, then on each value column, and writes
+ *          DIM values A / W (one division per value, the rational curve itself).
+ *   BSP_PERIODIC=1  extrapolate='periodic' (scipy's rule): each x is first mapped to
+ *          lo + r, r = fmod(x - lo, per) (+ per when r < 0: numpy's remainder, the sign of the
+ *          divisor), per = the period t[n] - t[k] rounded once by the host (an extra trailing
+ *          scalar argument); the host passes extrap = 1. In float64 this is scipy's own
+ *          computation (fmod is exact); in float32 x - lo and per are rounded (see
+ *          clinterp/bspline.py for the bound).
  */
 #ifndef K
 #define K 3 /* default for the loader test; the host always passes -DK */
@@ -42,6 +54,22 @@
 #endif
 
 #define NALPHA ((K) * ((K) + 1) / 2)
+
+#ifndef BSP_RATIONAL
+#define BSP_RATIONAL 0
+#endif
+#ifndef BSP_PERIODIC
+#define BSP_PERIODIC 0
+#endif
+/* row stride of c: DIM values, plus the weight column of a rational spline */
+#define CS ((DIM) + (BSP_RATIONAL))
+#if BSP_PERIODIC
+#define PER_PARAM , const real_t per
+#define PER_ARG , per
+#else
+#define PER_PARAM
+#define PER_ARG
+#endif
 
 /* knots as compensated pairs (float32 only, see the contract). The host passes -DBSP_PAIRS=1
    for float32 knots that float32 does not hold exactly and 0 otherwise (all tl = 0: the pair
@@ -117,9 +145,18 @@ inline void bsp_point(const int gid,
                       const int extrap,
                       const real_t lo,
                       const real_t hi,
-                      const real_t inv)
+                      const real_t inv PER_PARAM)
 {
+#if BSP_PERIODIC
+    real_t xv;
+    {
+        real_t r = fmod(x[gid] - lo, per);
+        r = r < REAL(0) ? r + per : r;
+        xv = lo + r;
+    }
+#else
     const real_t xv = x[gid];
+#endif
     const int i = bsp_interval(t, TL_ARG tab, nc, win, lo, inv, xv);
     global real_t *o = out + (size_t)gid * DIM;
     if (!extrap && (xv < lo || xv > hi)) {
@@ -128,7 +165,7 @@ inline void bsp_point(const int gid,
         }
         return;
     }
-    global const real_t *cp = c + (size_t)(i - K) * DIM;
+    global const real_t *cp = c + (size_t)(i - K) * CS;
 #if K > 0
     /* alphas of the triangle, level r = 1..K, j = K..r (local indices), computed once for all
        DIM components: a = (x - t[i-K+j]) / (t[i+j+1-r] - t[i-K+j]) */
@@ -157,10 +194,17 @@ inline void bsp_point(const int gid,
             }
         }
     }
+#if BSP_RATIONAL
+    /* the weight column first (e = 0 is column DIM), then each value divided by it */
+    real_t wsum = REAL(1);
+    for (int e = 0; e <= DIM; ++e) {
+        const int dd = e == 0 ? DIM : e - 1;
+#else
     for (int dd = 0; dd < DIM; ++dd) {
+#endif
         real_t d[K + 1];
         for (int j = 0; j <= K; ++j) {
-            d[j] = cp[j * DIM + dd];
+            d[j] = cp[j * CS + dd];
         }
         int q = 0;
         for (int r = 1; r <= K; ++r) {
@@ -168,11 +212,23 @@ inline void bsp_point(const int gid,
                 d[j] = d[j - 1] + alpha[q++] * (d[j] - d[j - 1]);
             }
         }
+#if BSP_RATIONAL
+        if (e == 0) {
+            wsum = d[K];
+        } else {
+            o[dd] = d[K] / wsum;
+        }
+#else
         o[dd] = d[K];
+#endif
     }
 #else
     for (int dd = 0; dd < DIM; ++dd) {
+#if BSP_RATIONAL
+        o[dd] = cp[dd] / cp[DIM];
+#else
         o[dd] = cp[dd];
+#endif
     }
 #endif
 }
@@ -194,13 +250,13 @@ kernel void bspline_eval(const int n,
                          const int extrap,
                          const real_t lo,
                          const real_t hi,
-                         const real_t inv)
+                         const real_t inv PER_PARAM)
 {
     const int gid = get_global_id(0);
     if (gid >= n) {
         return;
     }
-    bsp_point(gid, x, out, t, TL_ARG c, tab, nc, win, extrap, lo, hi, inv);
+    bsp_point(gid, x, out, t, TL_ARG c, tab, nc, win, extrap, lo, hi, inv PER_ARG);
 }
 #else
 /* PPI points per work-item in the lanes of explicit vectors (PoCL does not vectorise the
@@ -264,7 +320,7 @@ kernel void bspline_eval(const int n,
                          const int extrap,
                          const real_t lo,
                          const real_t hi,
-                         const real_t inv)
+                         const real_t inv PER_PARAM)
 {
     const int p0 = get_global_id(0) * PPI;
     if (p0 >= n) {
@@ -272,11 +328,20 @@ kernel void bspline_eval(const int n,
     }
     if (p0 + PPI > n) { /* partial last item: scalar */
         for (int p = p0; p < n; ++p) {
-            bsp_point(p, x, out, t, TL_ARG c, tab, nc, win, extrap, lo, hi, inv);
+            bsp_point(p, x, out, t, TL_ARG c, tab, nc, win, extrap, lo, hi, inv PER_ARG);
         }
         return;
     }
+#if BSP_PERIODIC
+    RV xv;
+    {
+        RV r = fmod(VLOADR(0, x + p0) - lo, (RV)(per));
+        r = select(r, r + per, r < (RV)(REAL(0)));
+        xv = lo + r;
+    }
+#else
     const RV xv = VLOADR(0, x + p0);
+#endif
     /* table cell, then a branchless bisection with a uniform trip count */
     const RV u = clamp((xv - lo) * inv, (RV)(REAL(0)), (RV)((real_t)(nc - 1)));
     const IV q = CONVI(u);
@@ -307,7 +372,7 @@ kernel void bspline_eval(const int n,
 #endif
     }
     const IV i = s + cnt;
-    const IV ci = (i - K) * DIM;
+    const IV ci = (i - K) * CS;
 #if K > 0
     RV tk[2 * K];
 #if BSP_PAIRS
@@ -345,12 +410,35 @@ kernel void bspline_eval(const int n,
 #endif
                          ) * DIM;
 #endif
+#if BSP_RATIONAL
+    /* the weight W (column DIM) of the rational spline, divided into every value below */
+    RV wv;
+    {
+#if K > 0
+        RV d[K + 1];
+        UNROLL for (int j = 0; j <= K; ++j) {
+            const IV cj = ci + (j * CS + DIM);
+            d[j] = GATHER(c, cj);
+        }
+        int q = 0;
+        UNROLL for (int r = 1; r <= K; ++r) {
+            UNROLL for (int j = K; j >= r; --j) {
+                d[j] = d[j - 1] + alpha[q++] * (d[j] - d[j - 1]);
+            }
+        }
+        wv = d[K];
+#else
+        const IV cj = ci + DIM;
+        wv = GATHER(c, cj);
+#endif
+    }
+#endif
     /* each value of the point is computed and stored in turn (no array of DIM results) */
     UNROLL_V for (int dd = 0; dd < DIM; ++dd) {
 #if K > 0
         RV d[K + 1];
         UNROLL for (int j = 0; j <= K; ++j) {
-            const IV cj = ci + (j * DIM + dd);
+            const IV cj = ci + (j * CS + dd);
             d[j] = GATHER(c, cj);
         }
         int q = 0;
@@ -363,6 +451,9 @@ kernel void bspline_eval(const int n,
 #else
         const IV cj = ci + dd;
         RV res = GATHER(c, cj);
+#endif
+#if BSP_RATIONAL
+        res = res / wv;
 #endif
         if (!extrap) {
             res = select(res, nanv, (xv < lo) | (xv > hi));

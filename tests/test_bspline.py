@@ -629,13 +629,14 @@ C3 = np.zeros(5)
         ({"t": T3, "c": [1, 2, np.inf, 4, 5], "k": 3}, ValueError, r"c must be finite"),
         ({"t": T3, "c": C3.astype(complex), "k": 3}, TypeError, r"c must hold real numbers"),
         ({"t": [0, 0, 0, 0, 0, 1, 1, 1, 1], "c": C3, "k": 3}, ValueError, r"multiplicity above"),
-        ({"t": T3, "c": C3, "k": 3, "extrapolate": "periodic"}, ValueError, r"periodic"),
+        ({"t": T3, "c": C3, "k": 3, "extrapolate": "Periodic"}, TypeError,
+         r"extrapolate must be True or False \(or 'periodic'\)"),
         ({"t": T3, "c": C3, "k": 3, "extrapolate": 1}, TypeError, r"extrapolate must be True"),
         ({"t": T3, "c": C3, "k": 3, "backend": "cuda"}, ValueError, r"backend must be one of"),
     ],
     ids=[
         "c-rows", "c-0d", "decreasing", "too-few-knots", "empty-knots", "nan-knot", "t-2d",
-        "k-float", "k-neg", "k-big", "c-inf", "c-complex", "multiplicity", "periodic",
+        "k-float", "k-neg", "k-big", "c-inf", "c-complex", "multiplicity", "periodic-typo",
         "extrap-type", "backend",
     ],
 )

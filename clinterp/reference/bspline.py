@@ -4,9 +4,19 @@ A spline of degree ``k`` with ``n`` coefficients has ``n + k + 1`` knots ``t``; 
 ``N_{j,0}`` is 1 on ``[t_j, t_{j+1})`` (the last non-empty interval is closed on the right) and the
 base interval is ``[t_k, t_n]``. This is scipy's convention; see ERRATA 2 and 3 for how it relates
 to the cookbook's (Farin's) indexing.
+
+Rational splines (NURBS) carry positive weights ``w``: ``C(x) = sum w_j c_j N_j / sum w_j N_j``,
+evaluated in homogeneous form (the spline of the rows ``(w_j c_j, w_j)``, then one division),
+derivatives by the quotient (generalised Leibniz) rule, :func:`rational_quotient_rule`.
+``extrapolate='periodic'`` maps ``x`` to ``t_k + (x - t_k) % (t_n - t_k)`` first, as
+:class:`scipy.interpolate.BSpline` does (:func:`periodic_points`).
 """
 
 from __future__ import annotations
+
+from bisect import bisect_right
+from math import comb
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -14,13 +24,20 @@ from numpy.typing import ArrayLike
 from .._validate import as_real_array, check_int, check_knots, result_dtype
 
 __all__ = [
+    "bspline_antiderivative_coefficients",
     "bspline_basis",
     "bspline_derivative_coefficients",
     "bspline_evaluate",
+    "bspline_insert_knot",
+    "bspline_integrate",
+    "check_extrapolate",
+    "check_weights",
     "cox_de_boor",
     "de_boor_farin",
     "farin_to_standard_knots",
     "find_interval",
+    "periodic_points",
+    "rational_quotient_rule",
     "standard_to_farin_knots",
     "uniform_cubic_basis",
     "uniform_cubic_evaluate",
@@ -257,6 +274,69 @@ def bspline_derivative_coefficients(
     return t.copy(), c, k - nu
 
 
+def check_extrapolate(extrapolate: Any) -> bool | str:
+    """Validate ``extrapolate=``: True, False or ``"periodic"`` (returned as bool or the string)."""
+    if isinstance(extrapolate, str) and extrapolate == "periodic":
+        return "periodic"
+    if not isinstance(extrapolate, (bool, np.bool_)):
+        raise TypeError(
+            "extrapolate must be True or False (or 'periodic'), got "
+            f"{extrapolate!r} ({type(extrapolate).__name__})"
+        )
+    return bool(extrapolate)
+
+
+def check_weights(w: ArrayLike, n: int) -> np.ndarray:
+    """Validate NURBS weights: shape ``(n,)``, finite, ``> 0``; returned as float64."""
+    w = as_real_array(w, "w", dtype=np.float64)
+    if w.shape != (n,):
+        raise ValueError(f"w must have shape (n,) = ({n},) (one weight per coefficient), "
+                         f"got shape {w.shape}")
+    if not (w > 0).all():
+        j = int(np.argmax(~(w > 0)))
+        raise ValueError(f"weights w must be > 0, got w[{j}]={w[j]}")
+    return w
+
+
+def periodic_points(t: np.ndarray, k: int, x: np.ndarray) -> np.ndarray:
+    """scipy's periodic map ``t_k + (x - t_k) % (t_n - t_k)`` (float64, numpy's remainder)."""
+    n = t.size - k - 1
+    x = np.asarray(x, dtype=np.float64)
+    return t[k] + (x - t[k]) % (t[n] - t[k])
+
+
+def rational_quotient_rule(a: list[np.ndarray], w: list[np.ndarray]) -> np.ndarray:
+    """``nu``-th derivative of ``C = A / W`` from ``A^(i)``, ``W^(i)``, ``i = 0..nu``.
+
+    The generalised Leibniz rule ``A^(nu) = sum_i binom(nu, i) W^(i) C^(nu - i)`` solved for
+    ``C^(nu)``: ``C^(j) = (A^(j) - sum_{i=1..j} binom(j, i) W^(i) C^(j-i)) / W`` for
+    ``j = 0..nu`` in turn.
+
+    Parameters
+    ----------
+    a : list of ndarray, each shape (m, d)
+        Derivatives 0..nu of the homogeneous numerator ``A = sum w_j c_j N_j``.
+    w : list of ndarray, each shape (m,)
+        Derivatives 0..nu of the weight function ``W = sum w_j N_j``.
+
+    Returns
+    -------
+    ndarray, shape (m, d)
+        ``C^(nu)``, float64.
+    """
+    if len(a) != len(w) or not a:
+        raise ValueError(f"need as many derivatives of A as of W (>= 1), got {len(a)} and "
+                         f"{len(w)}")
+    w0 = np.asarray(w[0], dtype=np.float64)[:, None]
+    cs: list[np.ndarray] = []
+    for j in range(len(a)):
+        acc = np.asarray(a[j], dtype=np.float64).copy()
+        for i in range(1, j + 1):
+            acc -= comb(j, i) * np.asarray(w[i], dtype=np.float64)[:, None] * cs[j - i]
+        cs.append(acc / w0)
+    return cs[-1]
+
+
 def _de_boor(t: np.ndarray, c: np.ndarray, k: int, x: np.ndarray) -> np.ndarray:
     """de Boor on flat ``x`` (float64), ``c`` of shape (n, d): the standard form of ERRATA 4."""
     i = find_interval(t, k, x)
@@ -276,7 +356,9 @@ def bspline_evaluate(
     k: int,
     x: ArrayLike,
     nu: int = 0,
-    extrapolate: bool = True,
+    extrapolate: bool | str = True,
+    *,
+    w: ArrayLike | None = None,
 ) -> np.ndarray:
     """Evaluate a B-spline (or its ``nu``-th derivative) by de Boor's algorithm.
 
@@ -299,9 +381,15 @@ def bspline_evaluate(
         Points, any shape, finite.
     nu : int
         Derivative order, ``>= 0``.
-    extrapolate : bool
-        Outside the base interval ``[t_k, t_n]``: extend the end pieces (True) or return NaN
-        (False). ``x == t_n`` belongs to the last non-empty interval.
+    extrapolate : bool or "periodic"
+        Outside the base interval ``[t_k, t_n]``: extend the end pieces (True), return NaN
+        (False), or map ``x`` into it periodically first (``"periodic"``, scipy's rule
+        ``t_k + (x - t_k) % (t_n - t_k)``; the mapped point is then evaluated, never NaN).
+        ``x == t_n`` belongs to the last non-empty interval.
+    w : array_like, shape (n,), optional
+        Weights of a rational spline (NURBS), finite and ``> 0``: the value is
+        ``sum w_j c_j N_j / sum w_j N_j``, its derivatives by :func:`rational_quotient_rule`
+        from the derivatives of the homogeneous spline with rows ``(w_j c_j, w_j)``.
 
     Returns
     -------
@@ -311,21 +399,300 @@ def bspline_evaluate(
     """
     t, c, k = _check_spline(t, c, k)
     nu = check_int(nu, "nu", 0)
+    extrapolate = check_extrapolate(extrapolate)
+    n = t.size - k - 1
+    if w is not None:
+        w = check_weights(w, n)
     x = as_real_array(x, "x")
     dt = result_dtype(x, c)
-    n = t.size - k - 1
     lo, hi = t[k], t[n]
     vshape = c.shape[1:]
     flat = x.reshape(-1).astype(np.float64)
-    td, cd, kd = bspline_derivative_coefficients(t, c, k, nu)
-    c2 = cd.reshape(cd.shape[0], -1)
+    if extrapolate == "periodic":
+        flat = periodic_points(t, k, flat)
+    c2 = c.reshape(n, -1).astype(np.float64)
     if flat.size == 0 or c2.shape[1] == 0:
         out = np.zeros((flat.size, c2.shape[1]))
+    elif w is None:
+        td, cd, kd = bspline_derivative_coefficients(t, c2, k, nu)
+        out = _de_boor(td, cd, kd, flat)
     else:
-        out = _de_boor(td, c2, kd, flat)
-    if not extrapolate:
+        ch = np.concatenate([c2 * w[:, None], w[:, None]], axis=1)
+        hs = []
+        for j in range(nu + 1):
+            td, cd, kd = bspline_derivative_coefficients(t, ch, k, j)
+            hs.append(_de_boor(td, cd, kd, flat))
+        out = rational_quotient_rule([h[:, :-1] for h in hs], [h[:, -1] for h in hs])
+    if extrapolate is False:
         out[(flat < lo) | (flat > hi)] = np.nan
     return out.reshape(x.shape + vshape).astype(dt, copy=False)
+
+
+def bspline_antiderivative_coefficients(
+    t: ArrayLike, c: ArrayLike, k: int, nu: int = 1
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """Knots, coefficients and degree of the ``nu``-th antiderivative (0 at ``t[0]``).
+
+    Applies ``nu`` times: knots ``(t_0, t, t_end)``, degree ``p + 1`` and coefficients
+    ``C_0 = 0``, ``C_{j+1} = C_j + c_j (t_{j+p+1} - t_j) / (p + 1)`` (the integral of ``N_{j,p}``
+    over its support is ``(t_{j+p+1} - t_j) / (p + 1)``), ``n + 1`` of them. The base interval
+    is unchanged; outside it the end pieces are the antiderivatives of the original's end pieces.
+    This is :func:`scipy.interpolate.splantider` (scipy pads ``c`` to ``len(t)`` rows; these
+    are its first ``n + 1``).
+
+    Parameters
+    ----------
+    t : array_like, shape (n + k + 1,)
+        Knots (a derivative's knots, with multiplicity ``k + 2``, are accepted too).
+    c : array_like, shape (n, ...)
+        Coefficients.
+    k : int
+        Degree.
+    nu : int
+        Order, ``>= 0`` with ``k + nu <= MAX_DEGREE``.
+
+    Returns
+    -------
+    t_nu : ndarray, shape (n + k + 1 + 2 nu,)
+        Knots, float64.
+    c_nu : ndarray, shape (n + nu, ...)
+        Coefficients, float64.
+    k_nu : int
+        ``k + nu``.
+    """
+    k = check_int(k, "k", 0, MAX_DEGREE)
+    nu = check_int(nu, "nu", 0, MAX_DEGREE - k)
+    t = as_real_array(t, "t", dtype=np.float64, ndim=1)
+    c = as_real_array(c, "c", dtype=np.float64, min_ndim=1)
+    if c.shape[0] != t.size - k - 1:
+        raise ValueError(
+            f"c must have len(t) - k - 1 = {t.size} - {k} - 1 = {t.size - k - 1} rows, "
+            f"got shape {c.shape}"
+        )
+    for _ in range(nu):
+        dt = (t[k + 1 :] - t[: -k - 1]).reshape((-1,) + (1,) * (c.ndim - 1))
+        c = np.concatenate([np.zeros((1, *c.shape[1:])), np.cumsum(c * dt, axis=0) / (k + 1)])
+        t = np.concatenate([t[:1], t, t[-1:]])
+        k += 1
+    return t.copy(), c, k
+
+
+def bspline_integrate(
+    t: ArrayLike, c: ArrayLike, k: int, a: float, b: float, extrapolate: bool | str = True
+) -> np.ndarray:
+    """Definite integral of a spline from ``a`` to ``b`` (scipy's ``BSpline.integrate`` rules).
+
+    ``extrapolate=True``: the integral of the extended end pieces too; False: over the
+    intersection of ``[min(a, b), max(a, b)]`` with the base interval (0 when it is empty;
+    scipy returns NaN there for vector-valued ``c``); ``"periodic"``: whole periods plus the
+    remainder mapped into the base interval. ``b < a`` changes the sign. Computed in float64
+    from the antiderivative :func:`bspline_antiderivative_coefficients`.
+
+    Parameters
+    ----------
+    t, c, k
+        The spline (as for :func:`bspline_evaluate`).
+    a, b : float
+        Limits, finite.
+    extrapolate : bool or "periodic"
+        The rule above.
+
+    Returns
+    -------
+    ndarray
+        Shape ``c.shape[1:]`` (0-d for scalar ``c``), float32 if ``c`` is float32, else float64.
+    """
+    t, c, k = _check_spline(t, c, k)
+    extrapolate = check_extrapolate(extrapolate)
+    a = _check_limit(a, "a")
+    b = _check_limit(b, "b")
+    return _integrate(t, c, k, a, b, extrapolate)
+
+
+def _check_limit(v: Any, name: str) -> float:
+    arr = as_real_array(v, name, dtype=np.float64)
+    if arr.shape != ():
+        raise ValueError(f"{name} must be a scalar, got shape {arr.shape}")
+    return float(arr)
+
+
+def _integrate(
+    t: np.ndarray,
+    c: np.ndarray,
+    k: int,
+    a: float,
+    b: float,
+    extrapolate: bool | str,
+    anti: tuple[np.ndarray, np.ndarray, int] | None = None,
+) -> np.ndarray:
+    """:func:`bspline_integrate` on validated arguments (also for derivative objects);
+    ``anti``: the antiderivative of ``(t, c.reshape(n, -1), k)`` if already known."""
+    dt = result_dtype(c)
+    vshape = c.shape[1:]
+    n = t.size - k - 1
+    if anti is None:
+        anti = bspline_antiderivative_coefficients(t, c.reshape(c.shape[0], -1), k, 1)
+    ta, ca, ka = anti
+
+    first, last = ka, ta.size - ka - 2
+    while ta[first] == ta[first + 1]:
+        first += 1
+    while ta[last] == ta[last + 1]:
+        last -= 1
+    tl = ta.tolist()
+
+    def prim(*xs: float) -> np.ndarray:
+        # a few points: the k+1 basis values by de Boor's BSPLVB triangle in Python floats
+        # (a numpy de Boor costs ~100 us in call overhead here), then one product with c
+        rows = []
+        for xv in xs:
+            i = min(max(bisect_right(tl, xv) - 1, first), last)
+            b = [1.0]
+            for j in range(1, ka + 1):
+                saved = 0.0
+                nb = []
+                for r in range(j):
+                    right, left = tl[i + r + 1] - xv, xv - tl[i + r + 1 - j]
+                    temp = b[r] / (right + left)
+                    nb.append(saved + right * temp)
+                    saved = left * temp
+                nb.append(saved)
+                b = nb
+            rows.append(np.asarray(b) @ ca[i - ka : i + 1])
+        return np.asarray(rows)
+
+    sign = 1.0
+    if b < a:
+        a, b, sign = b, a, -1.0
+    ts, te = float(t[k]), float(t[n])
+    if extrapolate == "periodic":
+        period = te - ts
+        n_periods, left = divmod(b - a, period)
+        v = prim(ts, te)
+        total = (v[1] - v[0]) * n_periods if n_periods > 0 else np.zeros(ca.shape[1])
+        a = ts + (a - ts) % period
+        b = a + left
+        if b <= te:
+            v = prim(a, b)
+            total = total + (v[1] - v[0])
+        else:
+            v = prim(a, te, ts, ts + b - te)
+            total = total + (v[1] - v[0]) + (v[3] - v[2])
+    else:
+        if not extrapolate:
+            a, b = max(a, ts), min(b, te)
+        if a >= b:
+            total = np.zeros(ca.shape[1])
+        else:
+            v = prim(a, b)
+            total = v[1] - v[0]
+    return (sign * total).reshape(vshape).astype(dt)
+
+
+def bspline_insert_knot(
+    t: ArrayLike,
+    c: ArrayLike,
+    k: int,
+    x: float,
+    m: int = 1,
+    periodic: bool = False,
+    *,
+    w: ArrayLike | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """Insert the knot ``x`` ``m`` times (Boehm's algorithm); the spline is unchanged.
+
+    One insertion: with ``t_l <= x < t_{l+1}`` the interval of ``x`` (:func:`find_interval`;
+    ``x = t_n`` uses the last non-empty interval), the new knots are
+    ``t_0..t_l, x, t_{l+1}..``, the new coefficients ``c_j`` for ``j <= l - k``,
+    ``(1 - a_j) c_{j-1} + a_j c_j`` with ``a_j = (x - t_j) / (t_{j+k} - t_j)`` for
+    ``l - k < j <= l``, and ``c_{j-1}`` for ``j > l``. A rational spline is refined in
+    homogeneous space (rows ``(w_j c_j, w_j)``), so its new weights are the refined ``w``.
+    ``periodic=True`` keeps FITPACK's periodic boundary conditions (``t`` and ``c`` at each end
+    repeat the other end shifted by the period), as ``scipy.interpolate.BSpline.insert_knot``
+    does for ``extrapolate='periodic'``.
+
+    Parameters
+    ----------
+    t, c, k
+        The spline.
+    x : float
+        The new knot, ``t_k <= x <= t_n``.
+    m : int
+        How many times, ``>= 1``; the multiplicity of ``x`` must stay ``<= k + 1``.
+    periodic : bool
+        Keep the periodic boundary conditions.
+    w : array_like, shape (n,), optional
+        Weights of a rational spline.
+
+    Returns
+    -------
+    t_new : ndarray, shape (n + k + 1 + m,)
+        Knots, float64.
+    c_new : ndarray, shape (n + m, ...)
+        Coefficients, float64.
+    w_new : ndarray or None
+        The refined weights (None for a non-rational spline).
+    """
+    t, c, k = _check_spline(t, c, k)
+    n = t.size - k - 1
+    if w is not None:
+        w = check_weights(w, n)
+    xv = _check_limit(x, "x")
+    m = check_int(m, "m", 1)
+    lo, hi = t[k], t[n]
+    if not lo <= xv <= hi:
+        raise ValueError(f"cannot insert a knot at x={xv}: outside the base interval "
+                         f"[t[k], t[n]] = [{lo}, {hi}]")
+    mult = int(np.count_nonzero(t == xv))
+    if mult + m > k + 1:
+        raise ValueError(
+            f"inserting x={xv} m={m} times gives it multiplicity {mult + m}, above k+1 = {k + 1} "
+            f"(it has {mult} already)"
+        )
+    vshape = c.shape[1:]
+    cc = c.reshape(n, -1).astype(np.float64)
+    if w is not None:
+        cc = np.concatenate([cc * w[:, None], w[:, None]], axis=1)
+    tt = t.copy()
+    for _ in range(m):
+        tt, cc = _insert_once(tt, cc, k, xv, periodic)
+    if w is None:
+        return tt, cc.reshape((cc.shape[0], *vshape)), None
+    wn = cc[:, -1].copy()
+    return tt, (cc[:, :-1] / wn[:, None]).reshape((cc.shape[0], *vshape)), wn
+
+
+def _insert_once(
+    t: np.ndarray, c: np.ndarray, k: int, x: float, periodic: bool
+) -> tuple[np.ndarray, np.ndarray]:
+    """One Boehm insertion on ``c`` of shape (n, d) (see :func:`bspline_insert_knot`)."""
+    n = t.size - k - 1
+    l = int(find_interval(t, k, np.array([x]))[0])  # noqa: E741
+    if periodic and l + 1 <= 2 * k and l + 1 >= t.size - 2 * k:
+        # FITPACK's condition: k interior knots on one side of x to copy the boundary from
+        raise ValueError(
+            f"cannot insert x={x} into this periodic spline: it needs at least k={k} interior "
+            "knots t[j] with t[k+1] < t[j] <= x or with x <= t[j] < t[n-k]"
+        )
+    tn = np.concatenate([t[: l + 1], [x], t[l + 1 :]])
+    cn = np.empty((n + 1, c.shape[1]))
+    cn[: l - k + 1] = c[: l - k + 1]
+    cn[l + 1 :] = c[l:]
+    for j in range(l - k + 1, l + 1):
+        a = (x - t[j]) / (t[j + k] - t[j])
+        cn[j] = (1.0 - a) * c[j - 1] + a * c[j]
+    if periodic:
+        size = tn.size
+        nk = size - k - 1
+        n2k = size - 2 * k - 1
+        per = tn[nk] - tn[k]
+        if l >= nk - k:  # the right end changed: copy it to the left boundary
+            tn[:k] = tn[nk - k : nk] - per
+            cn[:k] = cn[n2k : n2k + k]
+        if l <= 2 * k - 1:  # the left end changed: copy it to the right boundary
+            tn[size - k :] = tn[k + 1 : 2 * k + 1] + per
+            cn[n2k : n2k + k] = cn[:k]
+    return tn, cn
 
 
 def _check_farin(u: ArrayLike, D: int, name: str = "u") -> tuple[np.ndarray, int]:
