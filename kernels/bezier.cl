@@ -45,6 +45,13 @@
 #define VW 1
 #endif
 
+/* which kernels to compile (a bit mask; the host builds only the one it launches, so the
+ * programs of one kernel do not pay for compiling the others): 1 bezier_eval, 2 bezier_rational,
+ * 4 bpoly_eval. Default: all (the loader test). */
+#ifndef BZ_KERNELS
+#define BZ_KERNELS 7
+#endif
+
 #define CAT_(a, b) a##b
 #define CAT(a, b) CAT_(a, b)
 
@@ -193,6 +200,7 @@ static inline vec_t gather_lanes(const lanes_t xb, const int k)
 #define INTERLEAVE 0
 #endif
 
+#if BZ_KERNELS & 1
 kernel void bezier_eval(const int n,
                         global const real_t *restrict x,
                         global real_t *restrict out,
@@ -270,3 +278,190 @@ kernel void bezier_eval(const int n,
     }
 #endif
 }
+#endif /* BZ_KERNELS & 1 */
+
+/* ------------------------------------------------------------------------------------------
+ * Rational Bezier curves (host side: clinterp/bezier.py, _rational_cl).
+ *
+ * Extra compile-time constant: NU, the derivative order (>= 0). DIM is the number of Cartesian
+ * components; the homogeneous curve has DIM + 1 (the last one the weight polynomial W).
+ *
+ * Inputs:  x   (n,)    parameter values
+ * Outputs: out (n, DIM) P^(NU)(x), row-major
+ * Consts:  hc  the hodographs q = 0..NU of the homogeneous control points [w c, w] (formed in
+ *              float64 on the host and rounded once), one after the other: order q has degree
+ *              DEG(q) = max(N - q, 0) and is stored as (DIM + 1, DEG(q) + 1), component-major.
+ *
+ * Layout: a work-item owns VW consecutive points, one per lane (no permutation: the division
+ * and the Leibniz rule need the weight of the same point, which lives in the same lane). Each
+ * homogeneous component is evaluated by de Casteljau (as bezier_eval) and
+ *   P^(m) = (A^(m) - sum_{j=1..m} binom(m, j) W^(j) P^(m-j)) / W      (m = 0..NU)
+ * with one division per component and order (for NU = 0: P = A / W). Components are
+ * independent given W, W', ..., so the private arrays are sized by N and NU only.
+ * ------------------------------------------------------------------------------------------ */
+#ifndef NU
+#define NU 0
+#endif
+#define RB_DEG(q) ((N) - (q) > 0 ? (N) - (q) : 0)
+
+/* de Casteljau of one homogeneous component: deg + 1 coefficients at p (broadcast to lanes) */
+#define RB_CASTELJAU(res, p, deg)                                                          \
+    do {                                                                                    \
+        vec_t b_[N + 1];                                                                    \
+        _Pragma("unroll") for (int j_ = 0; j_ <= (deg); ++j_) {                             \
+            b_[j_] = (vec_t)((p)[j_]);                                                      \
+        }                                                                                   \
+        _Pragma("unroll") for (int r_ = 1; r_ <= (deg); ++r_) {                             \
+            _Pragma("unroll") for (int j_ = 0; j_ <= (deg) - r_; ++j_) {                    \
+                b_[j_] = u * b_[j_] + xv * b_[j_ + 1];                                      \
+            }                                                                               \
+        }                                                                                   \
+        (res) = b_[0];                                                                      \
+    } while (0)
+
+#if BZ_KERNELS & 2
+kernel void bezier_rational(const int n,
+                            global const real_t *restrict x,
+                            global real_t *restrict out,
+                            global const real_t *restrict hc)
+{
+    const long i0 = (long)get_global_id(0) * VW;
+    if (i0 >= n) {
+        return;
+    }
+    const int m = (i0 + VW <= n) ? VW : (int)(n - i0); /* valid points in this block */
+    vec_t xv;
+    if (m == VW) {
+        xv = GLOAD(x + i0);
+    } else {
+        lanes_t xs;
+#pragma unroll
+        for (int l = 0; l < VW; ++l) {
+            xs.s[l] = x[i0 + (l < m ? l : m - 1)];
+        }
+        xv = xs.v;
+    }
+    const vec_t u = (real_t)1 - xv;
+
+    /* W^(q), q = 0..NU */
+    vec_t wq[NU + 1];
+    {
+        int off = 0;
+#pragma unroll
+        for (int q = 0; q <= NU; ++q) {
+            global const real_t *p = hc + off + DIM * (RB_DEG(q) + 1);
+            RB_CASTELJAU(wq[q], p, RB_DEG(q));
+            off += (DIM + 1) * (RB_DEG(q) + 1);
+        }
+    }
+    global real_t *o = out + i0 * DIM;
+#pragma unroll 1
+    for (int k = 0; k < DIM; ++k) {
+        vec_t pq[NU + 1];
+        int off = 0;
+#pragma unroll
+        for (int q = 0; q <= NU; ++q) {
+            vec_t a;
+            global const real_t *p = hc + off + k * (RB_DEG(q) + 1);
+            RB_CASTELJAU(a, p, RB_DEG(q));
+            real_t cb = (real_t)1;
+#pragma unroll
+            for (int j = 1; j <= q; ++j) {
+                cb = cb * (real_t)(q - j + 1) / (real_t)j; /* binom(q, j), exact */
+                a = a - (cb * wq[j]) * pq[q - j];
+            }
+            pq[q] = a / wq[0];
+            off += (DIM + 1) * (RB_DEG(q) + 1);
+        }
+        lanes_t r;
+        r.v = pq[NU];
+        for (int l = 0; l < m; ++l) {
+            o[(long)l * DIM + k] = r.s[l];
+        }
+    }
+}
+#endif /* BZ_KERNELS & 2 */
+
+/* ------------------------------------------------------------------------------------------
+ * Piecewise Bezier (Bernstein) polynomials, scipy.interpolate.BPoly's layout (host side:
+ * clinterp/piecewise.py). One point per work-item.
+ *
+ * Inputs:  x   (n,)                 points
+ * Outputs: out (n, DIM)             values, row-major
+ * Consts:  xb  (nint + 1,)          breakpoints, strictly monotone
+ *          cc  (nint, DIM, N + 1)   Bernstein coefficients of each interval, component-major
+ *          tab (nc,)                interval search table (clinterp.bspline._search_table on
+ *                                   the ascending breakpoints sgn * xb, degree 0)
+ * Scalars: nint  number of intervals (>= 1); nc, win, lo, inv: the search table's cells, window,
+ *          origin (sgn * xb[0]) and cells per unit; sgn  +1 (increasing xb) or -1 (decreasing);
+ *          extrap  0: points outside [xb[0], xb[nint]] give NaN.
+ *
+ * Interval of a point (BPoly's rule, on y = sgn * x, which is exact): the largest i in
+ * 0..nint-1 with sgn * xb[i] <= y, 0 below the first breakpoint; a point exactly on a
+ * breakpoint takes the interval to its right except the last breakpoint, which belongs to the
+ * last interval. The table gives s = tab[q] for the cell q = clamp(floor((y - lo) * inv), 0,
+ * nc - 1) of y, and the interval lies in s .. s + win (the host widens each cell by its
+ * neighbours, so rounding of q cannot miss it, and keeps s + win <= nint - 1); a branchless
+ * bisection over that window, whose trip count depends on win only, finds it (every probe
+ * index is in s + 1 .. s + win). Then s = (x - xb[i]) / (xb[i+1] - xb[i]) and de Casteljau on
+ * the interval's coefficients (outside [0, 1] for extrapolated points). NaN points give NaN
+ * (also for N = 0, where the polynomial would not use s).
+ * ------------------------------------------------------------------------------------------ */
+#if BZ_KERNELS & 4
+kernel void bpoly_eval(const int n,
+                       global const real_t *restrict x,
+                       global real_t *restrict out,
+                       global const real_t *restrict xb,
+                       global const real_t *restrict cc,
+                       global const int *restrict tab,
+                       const int nint,
+                       const int nc,
+                       const int win,
+                       const real_t lo,
+                       const real_t inv,
+                       const real_t sgn,
+                       const int extrap)
+{
+    const long gid = get_global_id(0);
+    if (gid >= n) {
+        return;
+    }
+    const real_t xv = x[gid];
+    const real_t y = sgn * xv;
+    global real_t *o = out + gid * DIM;
+    if (isnan(xv) || (!extrap && (y < sgn * xb[0] || y > sgn * xb[nint]))) {
+        for (int k = 0; k < DIM; ++k) {
+            o[k] = REAL_NAN;
+        }
+        return;
+    }
+    const real_t cell = clamp((y - lo) * inv, (real_t)0, (real_t)(nc - 1));
+    int base = tab[(int)cell];
+    int len = win + 1;
+    while (len > 1) {
+        const int h = len >> 1;
+        base = (sgn * xb[base + h] <= y) ? base + h : base;
+        len -= h;
+    }
+    const real_t x0 = xb[base];
+    const real_t s = (xv - x0) / (xb[base + 1] - x0);
+    const real_t t = (real_t)1 - s;
+    global const real_t *cp = cc + (long)base * DIM * (N + 1);
+#pragma unroll 1
+    for (int k = 0; k < DIM; ++k) {
+        real_t b[N + 1];
+#pragma unroll
+        for (int j = 0; j <= N; ++j) {
+            b[j] = cp[k * (N + 1) + j];
+        }
+#pragma unroll
+        for (int r = 1; r <= N; ++r) {
+#pragma unroll
+            for (int j = 0; j <= N - r; ++j) {
+                b[j] = t * b[j] + s * b[j + 1];
+            }
+        }
+        o[k] = b[0];
+    }
+}
+#endif /* BZ_KERNELS & 4 */

@@ -24,13 +24,19 @@ __all__ = [
     "bernstein_basis",
     "bernstein_basis_uv",
     "bernstein_evaluate",
+    "bernstein_product",
     "bernstein_to_power",
+    "bezier_antiderivative_coefficients",
     "bezier_derivative_coefficients",
     "bezier_evaluate",
+    "bezier_integrate",
     "bezier_split",
     "de_casteljau",
     "degree_elevate",
     "power_to_bernstein",
+    "rational_bezier_evaluate",
+    "rational_from_homogeneous",
+    "rational_to_homogeneous",
 ]
 
 #: points evaluated at once by :func:`de_casteljau` (bounds its temporary memory)
@@ -412,3 +418,192 @@ def degree_elevate(c: ArrayLike) -> np.ndarray:
     out[1:] += a[1:] * c
     out[:-1] += (1 - a[:-1]) * c
     return out
+
+
+# ------------------------------------------------------------------ integrals and products
+
+
+def bezier_antiderivative_coefficients(c: ArrayLike, nu: int = 1) -> np.ndarray:
+    """Control points of the ``nu``-th antiderivative of a Bezier polynomial (zero at 0).
+
+    One integration maps degree ``N`` to ``N + 1`` with ``e_0 = 0`` and
+    ``e_j = (c_0 + ... + c_{j-1}) / (N + 1)``, ``j = 1..N+1``: the derivative of that degree
+    ``N + 1`` polynomial is ``(N + 1) (e_{j+1} - e_j) = c_j``.
+
+    Parameters
+    ----------
+    c : array_like, shape (N + 1, ...)
+        Control points.
+    nu : int
+        Order >= 0 (each integration constant is chosen so that the antiderivative is 0 at 0).
+
+    Returns
+    -------
+    ndarray
+        Shape ``(N + nu + 1, *c.shape[1:])``; float32 stays float32, anything else is float64.
+    """
+    c = _coefficients(c)
+    nu = check_int(nu, "nu", 0)
+    e = c.copy()
+    for _ in range(nu):
+        m = e.shape[0]  # new degree N + 1
+        nxt = np.zeros((m + 1, *e.shape[1:]), dtype=e.dtype)
+        nxt[1:] = np.cumsum(e, axis=0) / m
+        e = nxt
+    return e
+
+
+def bezier_integrate(c: ArrayLike, a: float = 0.0, b: float = 1.0) -> np.ndarray:
+    """Definite integral ``int_a^b sum_k c_k B_{N,k}(v) dv`` of a Bezier polynomial.
+
+    Evaluated as ``E(b) - E(a)`` with ``E`` the antiderivative
+    (:func:`bezier_antiderivative_coefficients`) by de Casteljau, in float64. Limits outside
+    [0, 1] integrate the same polynomial (extrapolation); ``a > b`` gives the negated integral.
+    For ``a = 0, b = 1`` the result is ``sum_k c_k / (N + 1)``.
+
+    Parameters
+    ----------
+    c : array_like, shape (N + 1, ...)
+        Control points.
+    a, b : float
+        Integration limits (finite).
+
+    Returns
+    -------
+    ndarray
+        Shape ``c.shape[1:]``, float64 (the caller rounds).
+    """
+    c = _coefficients(c)
+    av = float(as_real_array(a, "a", ndim=0, dtype=np.float64))
+    bv = float(as_real_array(b, "b", ndim=0, dtype=np.float64))
+    e = bezier_antiderivative_coefficients(c.astype(np.float64), 1)
+    ends = de_casteljau(e, np.array([av, bv]))
+    return np.asarray(ends[1] - ends[0])
+
+
+def bernstein_product(a: ArrayLike, b: ArrayLike) -> np.ndarray:
+    """Bernstein coefficients of the product of two Bernstein polynomials.
+
+    For ``p = sum_i a_i B_{m,i}`` and ``q = sum_j b_j B_{n,j}``:
+    ``p q = sum_k d_k B_{m+n,k}`` with
+    ``d_k = sum_{i+j=k} binom(m, i) binom(n, j) / binom(m+n, k) a_i b_j``.
+
+    Parameters
+    ----------
+    a : array_like, shape (m + 1, ...)
+        Coefficients of ``p``.
+    b : array_like, shape (n + 1, ...)
+        Coefficients of ``q``; the trailing shapes of ``a`` and ``b`` broadcast (a scalar
+        polynomial times a vector one is the usual case).
+
+    Returns
+    -------
+    ndarray
+        Shape ``(m + n + 1, *broadcast(a.shape[1:], b.shape[1:]))``, float64.
+    """
+    a = _coefficients(a, "a").astype(np.float64)
+    b = _coefficients(b, "b").astype(np.float64)
+    m, n = a.shape[0] - 1, b.shape[0] - 1
+    try:
+        vshape = np.broadcast_shapes(a.shape[1:], b.shape[1:])
+    except ValueError:
+        raise ValueError(
+            f"value shapes of a {a.shape[1:]} and b {b.shape[1:]} do not broadcast together"
+        ) from None
+    out = np.zeros((m + n + 1, *vshape))
+    for i in range(m + 1):
+        for j in range(n + 1):
+            wgt = math.comb(m, i) * math.comb(n, j) / math.comb(m + n, i + j)
+            out[i + j] = out[i + j] + wgt * (a[i] * b[j])
+    return out
+
+
+# ---------------------------------------------------------------------- rational curves
+
+
+def _weights(w: ArrayLike, n_points: int) -> np.ndarray:
+    """Validate rational weights: shape ``(n_points,)``, finite, > 0."""
+    w = as_real_array(w, "w", ndim=1)
+    if w.shape != (n_points,):
+        raise ValueError(
+            f"w must have shape ({n_points},) (one weight per control point), got shape {w.shape}"
+        )
+    if not (w > 0).all():
+        j = int(np.argmax(~(w > 0)))
+        raise ValueError(f"w must be > 0 (every weight), got w[{j}] = {float(w[j])!r}")
+    return w
+
+
+def rational_to_homogeneous(c: ArrayLike, w: ArrayLike) -> np.ndarray:
+    """Homogeneous control points ``[w_k c_k, w_k]`` of a rational Bezier curve, in float64.
+
+    Parameters
+    ----------
+    c : array_like, shape (N + 1, ...)
+        Control points.
+    w : array_like, shape (N + 1,)
+        Weights, > 0.
+
+    Returns
+    -------
+    ndarray
+        Shape ``(N + 1, D + 1)`` with ``D = prod(c.shape[1:])``: the flattened ``w_k c_k``
+        followed by ``w_k``.
+    """
+    c = _coefficients(c).astype(np.float64)
+    w = _weights(w, c.shape[0]).astype(np.float64)
+    flat = c.reshape(c.shape[0], -1)
+    return np.concatenate([flat * w[:, None], w[:, None]], axis=1)
+
+
+def rational_from_homogeneous(
+    h: np.ndarray, value_shape: tuple[int, ...]
+) -> tuple[np.ndarray, np.ndarray]:
+    """Control points and weights ``(c, w)`` from homogeneous points ``[w c, w]`` (float64)."""
+    w = h[:, -1]
+    c = (h[:, :-1] / w[:, None]).reshape((h.shape[0], *value_shape))
+    return c, w.copy()
+
+
+def rational_bezier_evaluate(c: ArrayLike, w: ArrayLike, x: ArrayLike, nu: int = 0) -> np.ndarray:
+    """Value (``nu = 0``) or ``nu``-th derivative of a rational Bezier curve at ``x``.
+
+    ``P(x) = sum_k w_k c_k B_{N,k}(x) / sum_k w_k B_{N,k}(x) = A(x) / W(x)``. ``A`` and ``W``
+    (and their derivatives, from the hodographs of the homogeneous control points
+    :func:`rational_to_homogeneous`, formed in float64 and rounded once to the result dtype) are
+    evaluated by de Casteljau; derivatives follow from the generalised Leibniz rule applied to
+    ``A = W P``: ``P^(m) = (A^(m) - sum_{j=1}^{m} binom(m, j) W^(j) P^(m-j)) / W``.
+
+    Parameters
+    ----------
+    c : array_like, shape (N + 1, ...)
+        Control points; trailing axes form the value shape.
+    w : array_like, shape (N + 1,)
+        Weights, > 0 (so ``W > 0`` on [0, 1]; outside it ``W`` may vanish and the result is
+        then infinite or NaN).
+    x : array_like
+        Parameter values, any shape.
+    nu : int
+        Derivative order >= 0.
+
+    Returns
+    -------
+    ndarray
+        Shape ``x.shape + c.shape[1:]``, dtype ``result_dtype(x, c)``.
+    """
+    c = _coefficients(c)
+    nu = check_int(nu, "nu", 0)
+    x = as_real_array(x, "x")
+    dt = result_dtype(x, c)
+    h = rational_to_homogeneous(c, w)
+    xs = x.astype(dt, copy=False)
+    vals = [de_casteljau(bezier_derivative_coefficients(h, m).astype(dt), xs)
+            for m in range(nu + 1)]
+    wv = [v[..., -1] for v in vals]
+    p: list[np.ndarray] = []
+    for m in range(nu + 1):
+        s = vals[m][..., :-1]
+        for j in range(1, m + 1):
+            s = s - dt.type(math.comb(m, j)) * wv[j][..., None] * p[m - j]
+        p.append(s / wv[0][..., None])
+    return p[nu].reshape(x.shape + c.shape[1:])
