@@ -365,6 +365,39 @@ class DistortionModel:
         self.solver: str | None = None
         self._splines: dict[str, Any] = {}
 
+    def integrate(self, lo: ArrayLike | None = None, hi: ArrayLike | None = None) -> np.ndarray:
+        """The integral of the displacement ``D = correct(x) - x`` over the box ``[lo, hi]``
+        (default: the model's box), per component: the "mass" of the correction field.
+
+        Exact up to rounding (the antiderivative of each basis function, then one contraction
+        with the coefficients; :meth:`TensorBernstein.integrate` / :meth:`TensorBSpline.integrate`
+        of :attr:`displacement`), float64.
+
+        Parameters
+        ----------
+        lo, hi : array_like of shape (3,), optional
+            Corners of a box inside the model's box (where the field is defined: outside it,
+            what ``correct`` does depends on its ``outside=`` rule). ``hi < lo`` on an axis
+            counts that axis negatively.
+
+        Returns
+        -------
+        ndarray of shape (3,)
+            ``∫ D(x) dx`` in the points' units to the fourth power (length × volume).
+        """
+        blo, bhi = self.box
+        a = blo if lo is None else as_real_array(lo, "lo", dtype=np.float64)
+        b = bhi if hi is None else as_real_array(hi, "hi", dtype=np.float64)
+        for name, v in (("lo", a), ("hi", b)):
+            if v.shape != (3,):
+                raise ValueError(f"{name} must have shape (3,), got {v.shape}")
+            if not np.all(np.isfinite(v)):
+                raise ValueError(f"{name} must be finite, got {v.tolist()}")
+            if np.any(v < blo) or np.any(v > bhi):
+                raise ValueError(f"{name} {v.tolist()} lies outside the model's box "
+                                 f"[{blo.tolist()}, {bhi.tolist()}]")
+        return np.asarray(self.displacement.integrate(a, b), dtype=np.float64)
+
     @property
     def displacement(self) -> Any:
         """The displacement field ``D`` in measured coordinates, float64: a

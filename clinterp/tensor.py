@@ -7,6 +7,11 @@ box (``u = (x - lo) / (hi - lo)``); it is the kernel behind 3-D distortion corre
 ``backend="numpy"`` uses :mod:`clinterp.reference.tensor`; ``backend="opencl"`` (the default) runs
 ``kernels/tensor.cl`` through :func:`clinterp.engine.launch`. The OpenCL kernels support
 1 to 4 dimensions.
+
+Both classes take weights, ``w=`` (rational tensor products: NURBS surfaces and volumes,
+rational Bezier patches), evaluated homogeneously in the same kernels (one more value
+component, one division per value: the ``RATIONAL`` build), and integrate over a box
+(``integrate``, exact for the polynomial pieces, on the host).
 """
 
 from __future__ import annotations
@@ -25,11 +30,16 @@ from .reference.tensor import (
     check_nu,
     check_points,
     check_records,
+    check_weights,
+    homogeneous_coefficients,
     outside_mask,
     raise_if_outside,
+    rational_leibniz,
     tensor_bernstein_evaluate,
+    tensor_bernstein_integrate,
     tensor_bernstein_jacobian,
     tensor_bspline_evaluate,
+    tensor_bspline_integrate,
     tensor_bspline_jacobian,
 )
 
@@ -95,16 +105,20 @@ def tensor_bernstein_evaluate_cl(
     x: ArrayLike,
     outside: str = "extrapolate",
     *,
+    w: ArrayLike | None = None,
     device: Any = None,
     chunk: int | None = None,
     stats: dict | None = None,
 ) -> np.ndarray:
-    """OpenCL twin of :func:`clinterp.reference.tensor.tensor_bernstein_evaluate`.
+    """OpenCL twin of :func:`clinterp.reference.tensor.tensor_bernstein_evaluate` (values).
 
     Parameters
     ----------
     c, lo, hi, x, outside
         As in the reference (``N = len(lo)`` must be 1 to 4).
+    w : array_like, shape (K_1, ..., K_N), optional
+        Weights of a rational polynomial: the kernel contracts the homogeneous coefficients
+        ``[w c, w]`` and divides once per value (RATIONAL build).
     device : optional
         Anything :func:`clinterp.engine.get_runtime` accepts.
     chunk : int, optional
@@ -122,9 +136,10 @@ def tensor_bernstein_evaluate_cl(
     ndim = lo.size
     c = _check_coefficients(c, ndim)
     outside = check_outside(outside)
+    ww = None if w is None else check_weights(w, c.shape[:ndim])
     x = check_points(x, ndim)
     chunk = _check_chunk(chunk)
-    return _bernstein_cl(c, lo, hi, x, outside, device, chunk, stats)
+    return _bernstein_cl(c, lo, hi, x, outside, device, chunk, stats, w=ww)
 
 
 def tensor_bernstein_correct_cl(
@@ -197,16 +212,22 @@ def _bernstein_cl(
     disp: bool = False,
     clamp_point: bool = False,
     jac: bool = False,
+    w: np.ndarray | None = None,
 ) -> Any:
     """The kernel launch of :func:`tensor_bernstein_evaluate_cl` (and of the displacement
-    twin, ``disp=True``) on validated arguments; with ``jac``, ``(values, jacobian)``."""
+    twin, ``disp=True``) on validated arguments; with ``jac``, ``(values, jacobian)``; with
+    weights ``w`` (not with ``disp``), the rational polynomial (RATIONAL build)."""
     ndim = lo.size
     degrees = tuple(s - 1 for s in c.shape[:ndim])
     vshape = c.shape[ndim:]
     nv = int(np.prod(vshape, dtype=np.int64))
     _check_kernel_shape(ndim, degrees)
+    rational = w is not None
+    if rational and disp:
+        raise ValueError("a displacement field cannot be rational (w must be None with disp)")
     # a displacement is added to the points in their dtype (float32 stays float32)
-    dtype = result_dtype(x) if disp else result_dtype(x, c)
+    dtype = result_dtype(x) if disp else (result_dtype(x, c, w) if rational
+                                          else result_dtype(x, c))
     rt = engine.get_runtime(device)
     rt.check_dtype(dtype)
     xf = x.reshape(-1, ndim).astype(dtype, copy=False)
@@ -226,14 +247,27 @@ def _bernstein_cl(
         empty = np.empty(shape, dtype=dtype)
         return (empty, np.empty((*shape, ndim), dtype=dtype)) if jac else empty
     box = displacement_box(lo, hi, dtype) if disp else np.concatenate([lo, hi]).astype(dtype)
-    cf = c.astype(dtype, copy=False).reshape(-1, nv)
+    if w is not None:
+        # homogeneous coefficients [w c, w], formed in float64 and rounded once
+        hf = homogeneous_coefficients(c, w, ndim).reshape(-1, nv + 1)
+        cf = hf[:, :nv]
+    else:
+        cf = c.astype(dtype, copy=False).reshape(-1, nv)
     parts = []
     jparts = []
     # the Jacobian kernel does about twice the multiply-adds per coefficient and component
-    groups = [(0, nv)] if disp else _value_groups(nv, cf.shape[0] * (2 if jac else 1))
+    groups = [(0, nv)] if disp else _value_groups(nv, cf.shape[0] * (2 if jac else 1),
+                                                  reserve=int(rational))
     for g, (v0, v1) in enumerate(groups):
         defines = {"KIND": 0, "NDIM": ndim, "NV": v1 - v0, "DISP": int(disp), "JAC": int(jac),
                    "LANES": lanes}
+        if rational:
+            # one more component, the weight W; the kernel writes v1 - v0 quotients
+            defines["NV"] = v1 - v0 + 1
+            defines["RATIONAL"] = 1
+            coef = np.concatenate([hf[:, v0:v1], hf[:, nv:]], axis=1).astype(dtype)
+        else:
+            coef = np.ascontiguousarray(cf[:, v0:v1])
         for a, d in enumerate(degrees):
             defines[f"D{a}"] = d
         prog = rt.program("tensor", dtype, defines)
@@ -245,7 +279,7 @@ def _bernstein_cl(
         part_stats: dict = {}
         res = engine.launch(
             rt, prog, "tensor_bernstein", n=n, inputs=[xf], outputs=outputs,
-            consts=[np.ascontiguousarray(cf[:, v0:v1]).reshape(-1), box],
+            consts=[coef.reshape(-1), box],
             scalars=[np.int32(engine.OUTSIDE_CODES[outside]), np.int32(count and g == 0),
                      np.int32(clamp_point)],
             chunk=chunk, points_per_item=lanes, local_size=rt.local_size(_LOCAL_SIZE),
@@ -341,10 +375,12 @@ def tensor_bernstein_records_cl(
             bounds[:, 3:].max(axis=0).astype(np.int64))
 
 
-def _value_groups(nv: int, terms: int) -> list[tuple[int, int]]:
+def _value_groups(nv: int, terms: int, reserve: int = 0) -> list[tuple[int, int]]:
     """Split ``nv`` value components into launches of at most :data:`MAX_KERNEL_VALUES`, fewer
-    when the polynomial has many terms (the unrolled kernel stays a few thousand FMAs long)."""
-    g = max(1, min(MAX_KERNEL_VALUES, _UNROLL_BUDGET // max(1, terms)))
+    when the polynomial has many terms (the unrolled kernel stays a few thousand FMAs long);
+    ``reserve`` components per launch are kept for extra ones (the weight of a rational
+    build)."""
+    g = max(1, min(MAX_KERNEL_VALUES, _UNROLL_BUDGET // max(1, terms)) - reserve)
     return [(v, min(nv, v + g)) for v in range(0, nv, g)]
 
 
@@ -364,16 +400,20 @@ def tensor_bspline_evaluate_cl(
     x: ArrayLike,
     extrapolate: bool = True,
     *,
+    w: ArrayLike | None = None,
     device: Any = None,
     chunk: int | None = None,
     stats: dict | None = None,
 ) -> np.ndarray:
-    """OpenCL twin of :func:`clinterp.reference.tensor.tensor_bspline_evaluate`.
+    """OpenCL twin of :func:`clinterp.reference.tensor.tensor_bspline_evaluate` (values).
 
     Parameters
     ----------
     t, c, k, x, extrapolate
         As in the reference (``N = len(t)`` must be 1 to 4).
+    w : array_like, shape (n_1, ..., n_N), optional
+        Weights of a rational tensor B-spline (NURBS): the kernel contracts the homogeneous
+        coefficients ``[w c, w]`` and divides once per value (RATIONAL build).
     device : optional
         Anything :func:`clinterp.engine.get_runtime` accepts.
     chunk : int, optional
@@ -390,9 +430,10 @@ def tensor_bspline_evaluate_cl(
     ndim = len(t)
     if not isinstance(extrapolate, (bool, np.bool_)):
         raise TypeError(f"extrapolate must be a bool, got {extrapolate!r}")
+    ww = None if w is None else check_weights(w, c.shape[:ndim])
     x = check_points(x, ndim)
     chunk = _check_chunk(chunk)
-    return _bspline_cl(t, c, ks, x, bool(extrapolate), device, chunk, stats)
+    return _bspline_cl(t, c, ks, x, bool(extrapolate), device, chunk, stats, w=ww)
 
 
 def _bspline_cl(
@@ -405,14 +446,16 @@ def _bspline_cl(
     chunk: int | None,
     stats: dict | None,
     jac: bool = False,
+    w: np.ndarray | None = None,
 ) -> Any:
     """The kernel launch of :func:`tensor_bspline_evaluate_cl` on validated arguments; with
-    ``jac``, ``(values, jacobian)`` from one pass."""
+    ``jac``, ``(values, jacobian)`` from one pass; with weights ``w``, the rational spline."""
     ndim = len(t)
     vshape = c.shape[ndim:]
     nv = int(np.prod(vshape, dtype=np.int64))
     _check_kernel_shape(ndim, ks)
-    dtype = result_dtype(x, c)
+    rational = w is not None
+    dtype = result_dtype(x, c, w) if rational else result_dtype(x, c)
     rt = engine.get_runtime(device)
     rt.check_dtype(dtype)
     xf = x.reshape(-1, ndim).astype(dtype, copy=False)
@@ -444,21 +487,31 @@ def _bspline_cl(
         if lo_parts.any():
             pairs = True
             knot_tables = [np.concatenate([sp[0] for sp in split]), lo_parts]
-    cf = c.astype(dtype, copy=False).reshape(-1, nv)
+    if w is not None:
+        hf = homogeneous_coefficients(c, w, ndim).reshape(-1, nv + 1)
+        cf = hf[:, :nv]
+    else:
+        cf = c.astype(dtype, copy=False).reshape(-1, nv)
     parts, jparts = [], []
     terms = int(np.prod([k + 1 for k in ks])) * (2 if jac else 1)
-    for v0, v1 in _value_groups(nv, terms):
+    for v0, v1 in _value_groups(nv, terms, reserve=int(rational)):
         part_stats: dict = {}
-        prog = rt.program("tensor", dtype, {"KIND": 1, "NDIM": ndim, "NV": v1 - v0,
-                                            "JAC": int(jac), "TBS_PAIRS": int(pairs),
-                                            **degrees})
+        defines = {"KIND": 1, "NDIM": ndim, "NV": v1 - v0, "JAC": int(jac),
+                   "TBS_PAIRS": int(pairs), **degrees}
+        if rational:
+            defines["NV"] = v1 - v0 + 1
+            defines["RATIONAL"] = 1
+            coef = np.concatenate([hf[:, v0:v1], hf[:, nv:]], axis=1).astype(dtype)
+        else:
+            coef = np.ascontiguousarray(cf[:, v0:v1])
+        prog = rt.program("tensor", dtype, defines)
         outputs: list[tuple[tuple[int, ...], Any]] = [((v1 - v0,), dtype)]
         if jac:
             outputs.append(((v1 - v0, ndim), dtype))
         res = engine.launch(
             rt, prog, "tensor_bspline", n=xf.shape[0], inputs=[xf],
             outputs=outputs,
-            consts=[np.ascontiguousarray(cf[:, v0:v1]).reshape(-1), *knot_tables, meta],
+            consts=[coef.reshape(-1), *knot_tables, meta],
             scalars=[np.int32(bool(extrapolate))], chunk=chunk,
             local_size=rt.local_size(_LOCAL_SIZE), stats=part_stats,
         )
@@ -535,16 +588,25 @@ class TensorBernstein:
     lo, hi : array_like, shape (N,), optional
         The box (``lo < hi`` on every axis); both or neither. Default: the unit box.
     ndim : int, optional
-        N when no box is given (default ``c.ndim``: scalar values).
+        N when no box is given (default ``w.ndim`` with weights, else ``c.ndim``: scalar
+        values).
     backend : {"opencl", "numpy"}
         Default implementation for calls.
     device : optional
         Default OpenCL device (see :func:`clinterp.engine.get_runtime`).
+    w : array_like, shape (d1+1, ..., dN+1), optional
+        Weights (finite, > 0) of a rational tensor product (a rational Bezier surface or
+        volume): ``R(x) = sum w c B / sum w B``. The kernels contract the homogeneous
+        coefficients ``[w c, w]`` (one more value component) and divide once per value;
+        derivatives by the quotient rule (:meth:`jacobian`) or the generalised Leibniz rule
+        (``nu=``, any orders); :meth:`derivative` and :meth:`integrate` are polynomial only.
 
     Attributes
     ----------
     c : ndarray
         The coefficients (float32 if given as float32, else float64).
+    w : ndarray or None
+        The weights (None: polynomial).
     lo, hi : ndarray
         The box, float64.
     degrees : tuple of int
@@ -572,6 +634,7 @@ class TensorBernstein:
         ndim: int | None = None,
         backend: str = "opencl",
         device: Any = None,
+        w: ArrayLike | None = None,
     ) -> None:
         self.backend = check_backend(backend)
         self.device = device
@@ -584,13 +647,17 @@ class TensorBernstein:
             if ndim is not None and check_int(ndim, "ndim", 1) != n:
                 raise ValueError(f"ndim={ndim} contradicts the box of {n} dimension(s)")
         else:
-            n = check_int(ndim, "ndim", 1) if ndim is not None else carr.ndim
+            if ndim is not None:
+                n = check_int(ndim, "ndim", 1)
+            else:  # scalar values, or as many axes as the weights have
+                n = np.ndim(w) if w is not None else carr.ndim
             if n < 1:
                 raise ValueError(
                     f"c must have at least 1 dimension, got shape {carr.shape}"
                 )
             lo_, hi_ = np.zeros(n), np.ones(n)
         self.c = _check_coefficients(carr, n)
+        self.w = None if w is None else check_weights(w, self.c.shape[:n])
         self.lo, self.hi = lo_, hi_
         self.ndim = n
         self.degrees = tuple(int(s) - 1 for s in self.c.shape[:n])
@@ -599,8 +666,43 @@ class TensorBernstein:
     def __repr__(self) -> str:
         return (
             f"TensorBernstein(degrees={self.degrees}, value_shape={self.value_shape}, "
-            f"lo={self.lo.tolist()}, hi={self.hi.tolist()})"
+            f"lo={self.lo.tolist()}, hi={self.hi.tolist()}"
+            + (", rational)" if self.w is not None else ")")
         )
+
+    def integrate(self, lo: ArrayLike | None = None, hi: ArrayLike | None = None) -> np.ndarray:
+        """The integral of the polynomial over the axis-aligned box ``[lo, hi]``.
+
+        Exact up to rounding (:func:`clinterp.reference.tensor.tensor_bernstein_integrate`):
+        per axis the integrals of the Bernstein basis from its antiderivative in Bernstein form
+        (one degree higher, a cumulative sum), then one contraction with ``c``, in float64 on
+        the host (no kernel: it costs ``O(prod(d_a + 1))``).
+
+        Parameters
+        ----------
+        lo, hi : array_like, shape (N,), optional
+            The integration box, both or neither (default: the polynomial's box, the whole
+            domain). Beyond the polynomial's box the polynomial is extended; ``hi_a < lo_a``
+            counts that axis negatively (oriented, like
+            :meth:`scipy.interpolate.BSpline.integrate`).
+
+        Returns
+        -------
+        ndarray
+            Shape ``value_shape`` (a displacement field gives its "mass" per component);
+            float32 for float32 ``c``, else float64 (rounded once).
+
+        Raises
+        ------
+        NotImplementedError
+            For a rational polynomial (``w`` given): its integral is not that of a polynomial.
+        """
+        if self.w is not None:
+            raise NotImplementedError(
+                "integrate() of a rational tensor product (w given) is not implemented: "
+                "sum w c B / sum w B is not a polynomial; integrate a polynomial "
+                "(w=None) or use a quadrature of the values")
+        return tensor_bernstein_integrate(self.c, self.lo, self.hi, lo, hi)
 
     def derivative(self, nu: Any) -> TensorBernstein:
         """The partial derivative ``d^|nu| P / dx_1^nu_1 ... dx_N^nu_N`` as a polynomial.
@@ -615,8 +717,17 @@ class TensorBernstein:
         TensorBernstein
             Degrees ``max(d_a - nu_a, 0)``, the same box, backend and device; coefficients in
             the dtype of ``c`` (formed in float64, rounded once).
+
+        Raises
+        ------
+        NotImplementedError
+            For a rational polynomial: evaluate its derivatives with ``self(x, nu=)``.
         """
         nus = check_nu(nu, self.ndim)
+        if self.w is not None:
+            raise NotImplementedError(
+                "derivative() of a rational tensor product (w given) is not a polynomial of "
+                "this form; evaluate the derivatives with self(x, nu=...) or self.jacobian(x)")
         c = bernstein_derivative_coefficients(self.c, self.lo, self.hi, nus)
         return TensorBernstein(c.astype(self.c.dtype), self.lo, self.hi, ndim=self.ndim,
                                backend=self.backend, device=self.device)
@@ -661,6 +772,14 @@ class TensorBernstein:
         float32 partials are within about ``GROWTH * eps32 * max|c'|`` of the float64 ones,
         ``c'`` the derivative coefficients ``d (c_{k+1} - c_k) / (hi - lo)``, with the growth
         constant of the values (:mod:`clinterp.bounds`, "tensor_bernstein").
+
+        Rational (``w``): the kernel contracts ``(A, W)`` and their partials together and
+        writes ``(dA/dx_a - R dW/dx_a) / W``. float32: the homogeneous values and partials
+        carry the polynomial bounds ``e(.) = G eps32 S`` (``S``: ``max|w c|``, ``max w`` and
+        the maxima of their derivative coefficients), which the quotient propagates to first
+        order as ``(e(A_a) + |W_a| e(R) + |R| e(W_a) + |J_a| e(W)) / |W(x)| + 2 eps32 |J_a|``,
+        ``e(R)`` the value bound of :meth:`__call__` (tests/test_tensor_nurbs.py holds the
+        kernels to it).
         """
         backend = check_backend(backend if backend is not None else self.backend)
         device = device if device is not None else self.device
@@ -670,10 +789,11 @@ class TensorBernstein:
         chunk = _check_chunk(chunk)
         x = check_points(x, self.ndim)
         if backend == "numpy":
-            vals, jac = tensor_bernstein_jacobian(self.c, self.lo, self.hi, x, outside)
+            vals, jac = tensor_bernstein_jacobian(self.c, self.lo, self.hi, x, outside,
+                                                  w=self.w)
         else:
             vals, jac = _bernstein_cl(self.c, self.lo, self.hi, x, outside, device, chunk,
-                                      None, jac=True)
+                                      None, jac=True, w=self.w)
         return (vals, jac) if return_values else jac
 
     def __call__(
@@ -725,6 +845,14 @@ class TensorBernstein:
         inside the box): derived in :mod:`clinterp.bounds` ("tensor_bernstein") and tested. For a
         correction field at large coordinates use :class:`~clinterp.DistortionModel`, which
         evaluates a displacement in the box's frame and is exact to an ulp.
+
+        Rational (``w``): values by one division ``A / W`` in the kernel; any ``nu`` by the
+        generalised Leibniz rule from the homogeneous derivatives ``D^m (A, W)``, ``m <= nu``
+        (``prod(nu_a + 1)`` kernel passes, combined in float64 on the host). float32 values
+        are within ``eps32 ((G + 1) S_A + |R| G S_W) / |W(x)| + eps32 |R|`` of the float64
+        evaluation, ``G`` the growth above, ``S_A = max|w c|``, ``S_W = max w`` (times the
+        bases' growth outside the box); inside the box ``W(x) >= min w`` and
+        ``|R| <= max|c|``.
         """
         backend = check_backend(backend if backend is not None else self.backend)
         device = device if device is not None else self.device
@@ -734,6 +862,9 @@ class TensorBernstein:
         chunk = _check_chunk(chunk)
         nus = check_nu(nu, self.ndim)
         x = check_points(x, self.ndim)
+        if self.w is not None:
+            return self._call_rational(x, nus, outside, bool(return_outside), backend, device,
+                                       chunk)
         if backend == "numpy":
             vals = tensor_bernstein_evaluate(self.c, self.lo, self.hi, x, outside, nu=nus)
             if not return_outside:
@@ -754,6 +885,42 @@ class TensorBernstein:
         assert stats is not None
         return vals, stats["n_outside"]
 
+    def _call_rational(self, x: np.ndarray, nus: tuple[int, ...], outside: str,
+                       return_outside: bool, backend: str, device: Any,
+                       chunk: int | None) -> np.ndarray | tuple[np.ndarray, int]:
+        """:meth:`__call__` with weights, on validated arguments."""
+        assert self.w is not None
+        dtype = result_dtype(x, self.c, self.w)
+        lo, hi, nd = self.lo, self.hi, self.ndim
+        stats: dict | None = None
+        if backend == "numpy":
+            vals = tensor_bernstein_evaluate(self.c, lo, hi, x, outside, nu=nus, w=self.w)
+        elif not any(nus):
+            stats = {} if return_outside else None
+            vals = _bernstein_cl(self.c, lo, hi, x, outside, device, chunk, stats, w=self.w)
+        else:
+            if outside == "raise":
+                raise_if_outside(x.astype(dtype, copy=False), lo, hi)
+                outside = "extrapolate"
+            h = homogeneous_coefficients(self.c, self.w, nd)
+            rule = outside
+
+            def hm(m: tuple[int, ...]) -> np.ndarray:
+                hc = bernstein_derivative_coefficients(h, lo, hi, m) if any(m) else h
+                v = _bernstein_cl(hc.astype(dtype), lo, hi, x, rule, device, chunk, None)
+                if rule == "clamp" and any(m):
+                    v = _zero_clamped(v, x, lo, hi, [a for a in range(nd) if m[a]], nd)
+                return np.asarray(v)
+
+            vals = rational_leibniz(hm, nus).reshape(
+                (*x.shape[:-1], *self.value_shape)).astype(dtype)
+        if not return_outside:
+            return vals
+        if stats is not None:
+            return vals, stats["n_outside"]
+        xd = x.astype(dtype, copy=False)
+        return vals, int(np.count_nonzero(outside_mask(xd, lo, hi)))
+
 
 class TensorBSpline:
     """Tensor-product B-spline, like :class:`scipy.interpolate.NdBSpline`.
@@ -772,6 +939,13 @@ class TensorBSpline:
         Default implementation for calls.
     device : optional
         Default OpenCL device.
+    w : array_like, shape (n1, ..., nN), optional
+        Weights (finite, > 0) of a rational tensor B-spline (a NURBS surface or volume):
+        ``R(x) = sum w c N / sum w N``, as :class:`geomdl.NURBS.Surface` with
+        ``ctrlpts = c.reshape(-1, dim)`` (u-major) and ``weights = w.ravel()``. The kernel
+        contracts the homogeneous coefficients ``[w c, w]`` and divides once per value;
+        derivatives by the quotient rule (:meth:`jacobian`) or the generalised Leibniz rule
+        (``nu=``, any orders); :meth:`derivative` and :meth:`integrate` are polynomial only.
 
     Attributes
     ----------
@@ -779,6 +953,8 @@ class TensorBSpline:
         The knots (float64).
     c : ndarray
         The coefficients.
+    w : ndarray or None
+        The weights (None: polynomial spline).
     k : tuple of int
         Degree per axis.
     ndim : int
@@ -796,6 +972,7 @@ class TensorBSpline:
         extrapolate: bool = True,
         backend: str = "opencl",
         device: Any = None,
+        w: ArrayLike | None = None,
     ) -> None:
         self.backend = check_backend(backend)
         self.device = device
@@ -804,13 +981,60 @@ class TensorBSpline:
         self.extrapolate = bool(extrapolate)
         self.t, self.c, self.k = check_bspline_args(t, c, k)
         self.ndim = len(self.t)
+        self.w = None if w is None else check_weights(w, self.c.shape[: self.ndim])
         self.value_shape = tuple(int(s) for s in self.c.shape[self.ndim :])
 
     def __repr__(self) -> str:
         return (
             f"TensorBSpline(k={self.k}, shape={self.c.shape[: self.ndim]}, "
-            f"value_shape={self.value_shape}, extrapolate={self.extrapolate})"
+            f"value_shape={self.value_shape}, extrapolate={self.extrapolate}"
+            + (", rational)" if self.w is not None else ")")
         )
+
+    def integrate(
+        self,
+        lo: ArrayLike | None = None,
+        hi: ArrayLike | None = None,
+        *,
+        extrapolate: bool | None = None,
+    ) -> np.ndarray:
+        """The integral of the spline over the axis-aligned box ``[lo, hi]``.
+
+        Exact up to rounding (:func:`clinterp.reference.tensor.tensor_bspline_integrate`): per
+        axis the integrals of the basis functions from the antiderivative spline (degree
+        ``k + 1`` on ``[t_0, t, t_end]``, as :func:`scipy.interpolate.splantider`), then one
+        contraction with ``c``, in float64 on the host (no kernel).
+
+        Parameters
+        ----------
+        lo, hi : array_like, shape (N,), optional
+            The integration box, both or neither (default: the base intervals
+            ``[t_a[k_a], t_a[n_a]]``, the whole domain); ``hi_a < lo_a`` counts that axis
+            negatively (as :meth:`scipy.interpolate.BSpline.integrate`).
+        extrapolate : bool, optional
+            Beyond the base intervals: integrate the extended end pieces (True) or take the
+            spline as 0 there (False). Default: the object's.
+
+        Returns
+        -------
+        ndarray
+            Shape ``value_shape``; float32 for float32 ``c``, else float64 (rounded once).
+
+        Raises
+        ------
+        NotImplementedError
+            For a rational spline (``w`` given): its integral is not that of a polynomial.
+        """
+        if extrapolate is None:
+            extrapolate = self.extrapolate
+        if not isinstance(extrapolate, (bool, np.bool_)):
+            raise TypeError(f"extrapolate must be a bool, got {extrapolate!r}")
+        if self.w is not None:
+            raise NotImplementedError(
+                "integrate() of a rational tensor B-spline (w given) is not implemented: "
+                "sum w c N / sum w N is not piecewise polynomial; integrate a polynomial "
+                "spline (w=None) or use a quadrature of the values")
+        return tensor_bspline_integrate(self.t, self.c, self.k, lo, hi, bool(extrapolate))
 
     def derivative(self, nu: Any) -> TensorBSpline:
         """The partial derivative ``d^|nu| S / dx_1^nu_1 ... dx_N^nu_N`` as a tensor B-spline.
@@ -826,10 +1050,19 @@ class TensorBSpline:
             Degrees ``k_a - nu_a`` on knots ``t_a[nu_a:-nu_a]`` (per axis, as
             :func:`clinterp.reference.bspline.bspline_derivative_coefficients`), the same
             defaults; coefficients in the dtype of ``c``.
+
+        Raises
+        ------
+        NotImplementedError
+            For a rational spline: evaluate its derivatives with ``self(x, nu=)``.
         """
         from .reference.bspline import bspline_derivative_coefficients
 
         nus = check_nu(nu, self.ndim)
+        if self.w is not None:
+            raise NotImplementedError(
+                "derivative() of a rational tensor B-spline (w given) is not a spline of this "
+                "form; evaluate the derivatives with self(x, nu=...) or self.jacobian(x)")
         t = list(self.t)
         k = list(self.k)
         c = self.c.astype(np.float64)
@@ -888,10 +1121,11 @@ class TensorBSpline:
         chunk = _check_chunk(chunk)
         x = check_points(x, self.ndim)
         if backend == "numpy":
-            vals, jac = tensor_bspline_jacobian(self.t, self.c, self.k, x, bool(extrapolate))
+            vals, jac = tensor_bspline_jacobian(self.t, self.c, self.k, x, bool(extrapolate),
+                                                w=self.w)
         else:
             vals, jac = _bspline_cl(self.t, self.c, self.k, x, bool(extrapolate), device,
-                                    chunk, None, jac=True)
+                                    chunk, None, jac=True, w=self.w)
         return (vals, jac) if return_values else jac
 
     def __call__(
@@ -936,6 +1170,12 @@ class TensorBSpline:
         span)``, 1 inside), ``S = max|c|`` (times the growth of the bases when extrapolating);
         clinterp.bounds "tensor_bspline". For a derivative, ``S`` is ``max|c|`` of the derivative
         spline (:meth:`derivative`).
+
+        Rational (``w``): values by one division ``A / W`` in the kernel; any ``nu`` by the
+        generalised Leibniz rule from the homogeneous derivatives (``prod(nu_a + 1)`` kernel
+        passes, combined in float64). float32 values are within
+        ``eps32 ((G + 1) S_A + |R| G S_W) / |W(x)| + eps32 |R|`` of the float64 evaluation,
+        ``S_A = max|w c|``, ``S_W = max w`` (inside the base intervals ``W(x) >= min w``).
         """
         backend = check_backend(backend if backend is not None else self.backend)
         device = device if device is not None else self.device
@@ -948,7 +1188,22 @@ class TensorBSpline:
         x = check_points(x, self.ndim)
         if backend == "numpy":
             return tensor_bspline_evaluate(self.t, self.c, self.k, x, bool(extrapolate),
-                                           nu=nus)
+                                           nu=nus, w=self.w)
+        if self.w is not None:
+            if not any(nus):
+                return _bspline_cl(self.t, self.c, self.k, x, bool(extrapolate), device, chunk,
+                                   None, w=self.w)
+            dtype = result_dtype(x, self.c, self.w)
+            hom = TensorBSpline(self.t, homogeneous_coefficients(self.c, self.w, self.ndim)
+                                .astype(dtype), self.k)
+
+            def hm(m: tuple[int, ...]) -> np.ndarray:
+                spl = hom.derivative(m) if any(m) else hom
+                return np.asarray(tensor_bspline_evaluate_cl(
+                    spl.t, spl.c, spl.k, x, bool(extrapolate), device=device, chunk=chunk))
+
+            return rational_leibniz(hm, nus).reshape(
+                (*x.shape[:-1], *self.value_shape)).astype(dtype)
         spl = self.derivative(nus) if any(nus) else self
         return tensor_bspline_evaluate_cl(
             spl.t, spl.c, spl.k, x, bool(extrapolate), device=device, chunk=chunk

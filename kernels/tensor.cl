@@ -33,6 +33,11 @@
  *   degree d-1 row; B-spline: from the quotients of BSPLVB's last step), and the values and
  *   partials are contracted together (LEVEL/INNER), about twice the multiply-adds of the values.
  *   Measured, 3-D degree 5 float32 with DISP: 40 % of the value-only points/s.
+ * - RATIONAL=1 (tensor_bernstein without DISP, tensor_bspline): a rational tensor product
+ *   (NURBS). The host passes the homogeneous coefficients (w c_0, .., w c_(NV-2), w): the last
+ *   of the NV components is the weight polynomial W, contracted like the others; the kernel
+ *   writes the NVO = NV - 1 values A_v / W (one division each) and, with JAC, the partials by
+ *   the quotient rule (dA_v/dx_a - R_v dW/dx_a) / W. RATIONAL=0 compiles the plain kernels.
  */
 
 #ifndef KIND
@@ -59,6 +64,20 @@
 #endif
 #ifndef NV
 #define NV 1
+#endif
+
+#ifndef RATIONAL
+#define RATIONAL 0
+#endif
+/* value components written per point: the weight component of a rational build is not
+ * (NVO is NV itself in a plain build, so its preprocessed source is that of the plain kernels) */
+#if RATIONAL
+#if NV < 2
+#error "RATIONAL needs NV >= 2 (the values, then the weight)"
+#endif
+#define NVO (NV - 1)
+#else
+#define NVO NV
 #endif
 
 #define K0 (D0 + 1)
@@ -477,6 +496,22 @@ kernel void tensor_bernstein_records(const int n, global uchar *restrict rec,
 
     if (outside == OUTSIDE_NAN)
         UNROLL for (int v = 0; v < NV; ++v) acc0[v] = out_m ? (vec_t)(REAL_NAN) : acc0[v];
+#if RATIONAL
+#if DISP || KIND == 2
+#error "RATIONAL: tensor_bernstein without DISP only"
+#endif
+    /* homogeneous (A, W) -> A / W; partials (dA/dx_a - R dW/dx_a) / W */
+    {
+        const vec_t wv_ = acc0[NV - 1];
+        UNROLL for (int v = 0; v < NVO; ++v) {
+            acc0[v] = acc0[v] / wv_;
+#if JAC
+            UNROLL for (int a = 0; a < NDIM; ++a)
+                acc[1 + a][v] = (acc[1 + a][v] - acc0[v] * acc[1 + a][NV - 1]) / wv_;
+#endif
+        }
+    }
+#endif
 #if DISP
     UNROLL for (int v = 0; v < NV; ++v) acc0[v] = xb_[v] + acc0[v];
 #endif
@@ -521,36 +556,36 @@ kernel void tensor_bernstein_records(const int n, global uchar *restrict rec,
         for (int v = 0; v < NV; ++v) { bb[v] = mn[v]; bb[NV + v] = mx[v]; }
     }
 #else
-    /* ---- store: the LANES*NV values of the item are contiguous in out ---- */
-    global real_t *ob = out + base * NV;
+    /* ---- store: the LANES*NVO values of the item are contiguous in out ---- */
+    global real_t *ob = out + base * NVO;
 #if JAC
-    /* and its LANES*NV*NDIM partials in jac, jac[(point * NV + v) * NDIM + a] */
-    global real_t *oj = jac + base * (NV * NDIM);
+    /* and its LANES*NVO*NDIM partials in jac, jac[(point * NVO + v) * NDIM + a] */
+    global real_t *oj = jac + base * (NVO * NDIM);
     if (full) {
         UNROLL for (int l = 0; l < LANES; ++l)
-            UNROLL for (int v = 0; v < NV; ++v)
+            UNROLL for (int v = 0; v < NVO; ++v)
                 UNROLL for (int a = 0; a < NDIM; ++a)
-                    oj[(l * NV + v) * NDIM + a] = LANE(acc[1 + a][v], l);
+                    oj[(l * NVO + v) * NDIM + a] = LANE(acc[1 + a][v], l);
     } else {
         const int m = n - base;
         real_t j_[NDIM][LANES];
-        for (int v = 0; v < NV; ++v) {
+        for (int v = 0; v < NVO; ++v) {
             for (int a = 0; a < NDIM; ++a) VSTORE(acc[1 + a][v], 0, j_[a]);
             for (int l = 0; l < m; ++l)
-                for (int a = 0; a < NDIM; ++a) oj[(l * NV + v) * NDIM + a] = j_[a][l];
+                for (int a = 0; a < NDIM; ++a) oj[(l * NVO + v) * NDIM + a] = j_[a][l];
         }
     }
 #endif
     if (full) {
         UNROLL for (int l = 0; l < LANES; ++l)
-            UNROLL for (int v = 0; v < NV; ++v) ob[l * NV + v] = LANE(acc0[v], l);
+            UNROLL for (int v = 0; v < NVO; ++v) ob[l * NVO + v] = LANE(acc0[v], l);
         if (count) VSTORE(CONVERT_FLAG(out_m & (mask_t)(1)), 0, flags + base);
     } else {
         const int m = n - base;
-        real_t c_[NV][LANES];
-        for (int v = 0; v < NV; ++v) VSTORE(acc0[v], 0, c_[v]);
+        real_t c_[NVO][LANES];
+        for (int v = 0; v < NVO; ++v) VSTORE(acc0[v], 0, c_[v]);
         for (int l = 0; l < m; ++l)
-            for (int v = 0; v < NV; ++v) ob[l * NV + v] = c_[v][l];
+            for (int v = 0; v < NVO; ++v) ob[l * NVO + v] = c_[v][l];
         if (count) {
             uchar f_[LANES];
             VSTORE(CONVERT_FLAG(out_m & (mask_t)(1)), 0, f_);
@@ -730,9 +765,16 @@ kernel void tensor_bspline(const int n, global const real_t *restrict x,
     }
     real_t acc0[NV];
     for (int v = 0; v < NV; ++v) acc0[v] = acc[0][v];
-    for (int v = 0; v < NV; ++v)
+#if RATIONAL
+    for (int v = 0; v < NVO; ++v) {
+        acc0[v] = acc0[v] / acc0[NV - 1];
         for (int a = 0; a < NDIM; ++a)
-            jac[(p * NV + v) * NDIM + a] = outside ? REAL_NAN : acc[1 + a][v];
+            acc[1 + a][v] = (acc[1 + a][v] - acc0[v] * acc[1 + a][NV - 1]) / acc0[NV - 1];
+    }
+#endif
+    for (int v = 0; v < NVO; ++v)
+        for (int a = 0; a < NDIM; ++a)
+            jac[(p * NVO + v) * NDIM + a] = outside ? REAL_NAN : acc[1 + a][v];
 #else
     real_t acc0[NV];
     for (int v = 0; v < NV; ++v) acc0[v] = REAL(0);
@@ -770,7 +812,10 @@ kernel void tensor_bspline(const int n, global const real_t *restrict x,
         for (int v = 0; v < NV; ++v) acc0[v] += acc1[v] * bb[0][j0];
 #endif
     }
+#if RATIONAL
+    for (int v = 0; v < NVO; ++v) acc0[v] = acc0[v] / acc0[NV - 1];
+#endif
 #endif /* JAC */
-    for (int v = 0; v < NV; ++v) out[p * NV + v] = outside ? REAL_NAN : acc0[v];
+    for (int v = 0; v < NVO; ++v) out[p * NVO + v] = outside ? REAL_NAN : acc0[v];
 }
 #endif /* KIND == 1 */

@@ -9,11 +9,20 @@ For Bernstein polynomials the points are first mapped to the unit box,
 ``u = ScaleToBox(x, lo, hi) = (x - lo) / (hi - lo)``; ``outside=`` decides what happens to points
 outside ``[lo, hi]``.
 
+Rational tensor products (``w=``: ``sum w c A / sum w A``) are evaluated from the homogeneous
+coefficients ``[w c, w]`` (:func:`homogeneous_coefficients`), their derivatives by the quotient
+and generalised Leibniz rules (:func:`rational_quotient`, :func:`rational_leibniz`). Integrals
+over a box (:func:`tensor_bernstein_integrate`, :func:`tensor_bspline_integrate`) contract the
+coefficients with the per-axis integrals of the basis functions.
+
 Everything is computed in float64 (the oracle); results are float32 when the inputs are.
 """
 
 from __future__ import annotations
 
+import itertools
+from collections.abc import Callable
+from math import comb
 from typing import Any
 
 import numpy as np
@@ -32,18 +41,25 @@ from .bernstein import bernstein_basis
 from .bspline import bspline_basis
 
 __all__ = [
+    "bernstein_integrals",
+    "bspline_integrals",
     "check_box",
     "check_bspline_args",
     "check_nu",
     "check_points",
+    "check_weights",
+    "homogeneous_coefficients",
     "outside_mask",
     "raise_if_outside",
+    "rational_leibniz",
     "tensor_bernstein_correct",
     "tensor_bernstein_correct_jacobian",
     "tensor_bernstein_evaluate",
+    "tensor_bernstein_integrate",
     "tensor_bernstein_jacobian",
     "tensor_bernstein_records",
     "tensor_bspline_evaluate",
+    "tensor_bspline_integrate",
     "tensor_bspline_jacobian",
 ]
 
@@ -206,7 +222,7 @@ def _clamped_axes(x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
 
 def tensor_bernstein_evaluate(
     c: ArrayLike, lo: ArrayLike, hi: ArrayLike, x: ArrayLike, outside: str = "extrapolate",
-    nu: Any = None,
+    nu: Any = None, w: ArrayLike | None = None,
 ) -> np.ndarray:
     """Evaluate a tensor-product Bernstein polynomial on the box ``[lo, hi]``.
 
@@ -226,11 +242,16 @@ def tensor_bernstein_evaluate(
         (with respect to ``x``, not ``u``; like :class:`scipy.interpolate.NdBSpline`). Under
         ``outside="clamp"`` the polynomial is constant along a clamped axis, so a point
         clamped on an axis with ``nu_a > 0`` gets 0.
+    w : array_like, shape (K_1, ..., K_N), optional
+        Weights (finite, > 0) of a rational polynomial,
+        ``R = sum w c B / sum w B`` (:func:`homogeneous_coefficients`); its partial
+        derivatives by the generalised Leibniz rule (:func:`rational_leibniz`).
 
     Returns
     -------
     ndarray
-        Shape ``x.shape[:-1] + value_shape``; float32 if ``c`` and ``x`` are, else float64.
+        Shape ``x.shape[:-1] + value_shape``; float32 if ``c`` and ``x`` (and ``w``) are, else
+        float64.
     """
     lo, hi = check_box(lo, hi)
     ndim = lo.size
@@ -238,6 +259,17 @@ def tensor_bernstein_evaluate(
     outside = check_outside(outside)
     x = check_points(x, ndim)
     nus = check_nu(nu, ndim)
+    if w is not None:
+        w = check_weights(w, c.shape[:ndim])
+        out_dtype = result_dtype(x, c, w)
+        if outside == "raise":
+            raise_if_outside(x.astype(out_dtype, copy=False), lo, hi)
+            outside = "extrapolate"
+        h = homogeneous_coefficients(c, w, ndim)
+        x64 = x.astype(np.float64)
+        vals = rational_leibniz(
+            lambda m: tensor_bernstein_evaluate(h, lo, hi, x64, outside, nu=m), nus)
+        return vals.reshape((*x.shape[:-1], *c.shape[ndim:])).astype(out_dtype, copy=False)
     out_dtype = result_dtype(x, c)
     if outside == "raise":
         raise_if_outside(x.astype(out_dtype, copy=False), lo, hi)
@@ -316,13 +348,16 @@ def tensor_bernstein_correct(
 
 def tensor_bernstein_jacobian(
     c: ArrayLike, lo: ArrayLike, hi: ArrayLike, x: ArrayLike, outside: str = "extrapolate",
+    w: ArrayLike | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Values and all first partial derivatives of a tensor Bernstein polynomial.
 
     Parameters
     ----------
-    c, lo, hi, x, outside
-        As in :func:`tensor_bernstein_evaluate`.
+    c, lo, hi, x, outside, w
+        As in :func:`tensor_bernstein_evaluate` (rational with ``w``: the quotient rule
+        ``dR/dx_a = (dA/dx_a - R dW/dx_a) / W`` on the homogeneous values ``A = sum w c B``,
+        ``W = sum w B``).
 
     Returns
     -------
@@ -334,6 +369,22 @@ def tensor_bernstein_jacobian(
     """
     lo, hi = check_box(lo, hi)
     ndim = lo.size
+    if w is not None:
+        cc = _check_coefficients(c, ndim)
+        ww = check_weights(w, cc.shape[:ndim])
+        xx = check_points(x, ndim)
+        out_dtype = result_dtype(xx, cc, ww)
+        outside = check_outside(outside)
+        if outside == "raise":
+            raise_if_outside(xx.astype(out_dtype, copy=False), lo, hi)
+            outside = "extrapolate"
+        h = homogeneous_coefficients(cc, ww, ndim)
+        x64 = xx.astype(np.float64)
+        hv, hj = tensor_bernstein_jacobian(h, lo, hi, x64, outside)
+        vals, jac = rational_quotient(hv, hj)
+        shape = (*xx.shape[:-1], *cc.shape[ndim:])
+        return (vals.reshape(shape).astype(out_dtype, copy=False),
+                jac.reshape((*shape, ndim)).astype(out_dtype, copy=False))
     values = tensor_bernstein_evaluate(c, lo, hi, x, outside)
     if outside == "raise":
         outside = "extrapolate"  # checked above
@@ -485,6 +536,7 @@ def tensor_bspline_evaluate(
     x: ArrayLike,
     extrapolate: bool = True,
     nu: Any = None,
+    w: ArrayLike | None = None,
 ) -> np.ndarray:
     """Evaluate a tensor-product B-spline (like :class:`scipy.interpolate.NdBSpline`).
 
@@ -503,11 +555,16 @@ def tensor_bspline_evaluate(
         give NaN (False).
     nu : sequence of N int, optional
         Orders of the partial derivative per axis (as ``NdBSpline(...)(x, nu=)``).
+    w : array_like, shape (n_1, ..., n_N), optional
+        Weights (finite, > 0) of a rational tensor B-spline (NURBS),
+        ``R = sum w c N / sum w N``; derivatives by the generalised Leibniz rule
+        (:func:`rational_leibniz`).
 
     Returns
     -------
     ndarray
-        Shape ``x.shape[:-1] + value_shape``; float32 if ``c`` and ``x`` are, else float64.
+        Shape ``x.shape[:-1] + value_shape``; float32 if ``c`` and ``x`` (and ``w``) are, else
+        float64.
     """
     t, c, k = check_bspline_args(t, c, k)
     ndim = len(t)
@@ -515,6 +572,14 @@ def tensor_bspline_evaluate(
         raise TypeError(f"extrapolate must be a bool, got {extrapolate!r}")
     x = check_points(x, ndim)
     nus = check_nu(nu, ndim)
+    if w is not None:
+        w = check_weights(w, c.shape[:ndim])
+        out_dtype = result_dtype(x, c, w)
+        h = homogeneous_coefficients(c, w, ndim)
+        x64 = x.astype(np.float64)
+        vals = rational_leibniz(
+            lambda m: tensor_bspline_evaluate(t, h, k, x64, extrapolate, nu=m), nus)
+        return vals.reshape((*x.shape[:-1], *c.shape[ndim:])).astype(out_dtype, copy=False)
     out_dtype = result_dtype(x, c)
     vshape = c.shape[ndim:]
     lead = x.shape[:-1]
@@ -537,13 +602,15 @@ def tensor_bspline_jacobian(
     k: int | tuple[int, ...],
     x: ArrayLike,
     extrapolate: bool = True,
+    w: ArrayLike | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Values and all first partial derivatives of a tensor-product B-spline.
 
     Parameters
     ----------
-    t, c, k, x, extrapolate
-        As in :func:`tensor_bspline_evaluate`.
+    t, c, k, x, extrapolate, w
+        As in :func:`tensor_bspline_evaluate` (rational: the quotient rule, as
+        :func:`tensor_bernstein_jacobian`).
 
     Returns
     -------
@@ -554,6 +621,16 @@ def tensor_bspline_jacobian(
     """
     t, c, ks = check_bspline_args(t, c, k)
     ndim = len(t)
+    if w is not None:
+        ww = check_weights(w, c.shape[:ndim])
+        xx = check_points(x, ndim)
+        out_dtype = result_dtype(xx, c, ww)
+        h = homogeneous_coefficients(c, ww, ndim)
+        hv, hj = tensor_bspline_jacobian(t, h, ks, xx.astype(np.float64), extrapolate)
+        vals, jac = rational_quotient(hv, hj)
+        shape = (*xx.shape[:-1], *c.shape[ndim:])
+        return (vals.reshape(shape).astype(out_dtype, copy=False),
+                jac.reshape((*shape, ndim)).astype(out_dtype, copy=False))
     values = tensor_bspline_evaluate(t, c, ks, x, extrapolate)
     parts = [tensor_bspline_evaluate(t, c, ks, x, extrapolate,
                                      nu=tuple(int(b == a) for b in range(ndim)))
@@ -609,3 +686,301 @@ def check_bspline_args(
             )
         knots.append(check_knots(ta, ks[a], n_a, name=f"t[{a}]"))
     return tuple(knots), c, ks
+
+
+# ---------------------------------------------------------------------------------------------
+# Rational tensor products (NURBS): weights, homogeneous coefficients, quotient rules
+# ---------------------------------------------------------------------------------------------
+
+
+def check_weights(w: ArrayLike, shape: tuple[int, ...]) -> np.ndarray:
+    """Validate the weights of a rational tensor product: the coefficient grid's shape, finite,
+    every weight > 0.
+
+    Parameters
+    ----------
+    w : array_like
+        The weights.
+    shape : tuple of int
+        The coefficient grid, ``c.shape[:N]``.
+
+    Returns
+    -------
+    ndarray
+        ``w`` as a floating array (float32 stays float32).
+    """
+    w = as_real_array(w, "w")
+    if w.shape != tuple(shape):
+        raise ValueError(
+            f"w must have the shape of the coefficient grid c.shape[:N] = {tuple(shape)}, got "
+            f"shape {w.shape}"
+        )
+    bad = ~(w > 0)
+    if bad.any():
+        i = np.unravel_index(int(np.argmax(bad)), w.shape)
+        raise ValueError(f"weights must be > 0, got w[{', '.join(map(str, i))}] = "
+                         f"{float(w[i])!r}")
+    return w
+
+
+def homogeneous_coefficients(c: ArrayLike, w: ArrayLike, ndim: int) -> np.ndarray:
+    """The homogeneous coefficients ``[w c, w]`` of a rational tensor product, float64.
+
+    Parameters
+    ----------
+    c : array_like, shape (K_1, ..., K_N, *value_shape)
+        Coefficients (control points).
+    w : array_like, shape (K_1, ..., K_N)
+        Weights.
+    ndim : int
+        N.
+
+    Returns
+    -------
+    ndarray
+        Shape ``(K_1, ..., K_N, V + 1)``, ``V = prod(value_shape)``: the value components
+        times the weight (flattened), then the weight. Evaluating it as a polynomial gives
+        ``(A, W)``; the rational value is ``A / W``.
+    """
+    c64 = np.asarray(c, dtype=np.float64)
+    grid = c64.shape[:ndim]
+    nv = int(np.prod(c64.shape[ndim:], dtype=np.int64))
+    w64 = np.asarray(w, dtype=np.float64)[..., None]
+    return np.concatenate([c64.reshape(*grid, nv) * w64, w64], axis=-1)
+
+
+def rational_quotient(hv: np.ndarray, hj: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Values and first partials of ``R = A / W`` from the homogeneous ones (quotient rule).
+
+    Parameters
+    ----------
+    hv : ndarray, shape (..., V + 1)
+        ``(A, W)`` at the points.
+    hj : ndarray, shape (..., V + 1, N)
+        Their partials.
+
+    Returns
+    -------
+    values : ndarray, shape (..., V)
+        ``A / W``.
+    jacobian : ndarray, shape (..., V, N)
+        ``(dA/dx_a - R dW/dx_a) / W``.
+    """
+    wv = hv[..., -1:]
+    r = hv[..., :-1] / wv
+    jac = (hj[..., :-1, :] - r[..., None] * hj[..., -1:, :]) / wv[..., None]
+    return r, jac
+
+
+def rational_leibniz(h: Callable[[tuple[int, ...]], np.ndarray], nu: tuple[int, ...]
+                     ) -> np.ndarray:
+    """The partial derivative ``D^nu (A / W)`` from the homogeneous derivatives.
+
+    With ``A = R W``, the generalised Leibniz rule
+    ``D^m A = sum_{j <= m} C(m, j) D^j W D^(m-j) R`` gives, for every multi-index ``m <= nu``
+    in lexicographic order, ``D^m R = (D^m A - sum_{0 != j <= m} C(m, j) D^j W D^(m-j) R) / W``
+    (the NURBS book's algorithm A4.4 in N dimensions); ``C(m, j) = prod_a C(m_a, j_a)``.
+
+    Parameters
+    ----------
+    h : callable
+        ``h(m)`` returns ``D^m (A, W)`` at the points, shape ``(..., V + 1)``, float64.
+    nu : tuple of int
+        Orders per axis.
+
+    Returns
+    -------
+    ndarray
+        ``D^nu R``, shape ``(..., V)``, float64 (``prod(nu_a + 1)`` calls of ``h``).
+    """
+    zero = (0,) * len(nu)
+    ms = list(itertools.product(*(range(n + 1) for n in nu)))
+    hs = {m: np.asarray(h(m), dtype=np.float64) for m in ms}
+    w0 = hs[zero][..., -1:]
+    rs: dict[tuple[int, ...], np.ndarray] = {}
+    for m in ms:
+        acc = hs[m][..., :-1].copy()
+        for j in ms:
+            if j == zero or any(ja > ma for ja, ma in zip(j, m)):
+                continue
+            coef = 1
+            for ja, ma in zip(j, m):
+                coef *= comb(ma, ja)
+            rest = tuple(ma - ja for ja, ma in zip(j, m))
+            acc -= coef * hs[j][..., -1:] * rs[rest]
+        rs[m] = acc / w0
+    return rs[tuple(nu)]
+
+
+# ---------------------------------------------------------------------------------------------
+# Integrals over a box
+# ---------------------------------------------------------------------------------------------
+
+
+def bernstein_integrals(degree: int, a: float, b: float) -> np.ndarray:
+    """``int_a^b B_{i,d}(u) du`` for ``i = 0..d`` (any real ``a``, ``b``; oriented), float64.
+
+    From the antiderivative in Bernstein form (degree raised by one, a cumulative sum):
+    ``int_0^u B_{i,d} = (1 / (d + 1)) sum_{j=i+1}^{d+1} B_{j,d+1}(u)``.
+
+    Parameters
+    ----------
+    degree : int
+        d >= 0.
+    a, b : float
+        Limits, in the unit parameter ``u``.
+
+    Returns
+    -------
+    ndarray, shape (d + 1,)
+    """
+    d = check_int(degree, "degree", 0)
+    bb = bernstein_basis(d + 1, np.array([a, b], dtype=np.float64))
+    diff = bb[1] - bb[0]
+    tail = np.cumsum(diff[::-1])[::-1]  # tail[j] = sum_{l >= j} diff[l]
+    return tail[1:] / (d + 1)
+
+
+def bspline_integrals(t: ArrayLike, k: int, a: float, b: float, extrapolate: bool = True
+                      ) -> np.ndarray:
+    """``int_a^b N_{i,k}(x) dx`` for every basis function (oriented: ``b < a`` gives minus the
+    integral over ``[b, a]``), float64, as :meth:`scipy.interpolate.BSpline.integrate`.
+
+    The antiderivative of ``N_{i,k}`` is ``(t_{i+k+1} - t_i) / (k + 1) sum_{j > i}
+    N_{j,k+1}`` on the knots ``[t_0, t, t_end]`` (:func:`scipy.interpolate.splantider`).
+    ``extrapolate=True`` integrates the end pieces extended beyond the base interval
+    ``[t_k, t_n]``; False takes the spline as 0 there.
+
+    Parameters
+    ----------
+    t : array_like, shape (n + k + 1,)
+        Knots.
+    k : int
+        Degree.
+    a, b : float
+        Limits.
+    extrapolate : bool
+        As above.
+
+    Returns
+    -------
+    ndarray, shape (n,)
+    """
+    k = check_int(k, "k", 0)
+    t = check_knots(t, k)
+    n = t.size - k - 1
+    sign = 1.0
+    if b < a:
+        a, b, sign = b, a, -1.0
+    if not extrapolate:
+        a, b = max(a, float(t[k])), min(b, float(t[n]))
+        if not a < b:
+            return np.zeros(n)
+    scale = (t[k + 1 :] - t[:n]) / (k + 1)
+    ta = np.concatenate([t[:1], t, t[-1:]])
+    bb = bspline_basis(ta, k + 1, np.array([a, b], dtype=np.float64))  # (2, n + 1)
+    diff = bb[1] - bb[0]
+    tail = np.cumsum(diff[::-1])[::-1]
+    return sign * scale * tail[1:]
+
+
+def _check_limits(lo: ArrayLike | None, hi: ArrayLike | None, dlo: np.ndarray,
+                  dhi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The integration box: both or neither (default ``(dlo, dhi)``), shape (N,), finite."""
+    if (lo is None) != (hi is None):
+        raise ValueError("the integration limits lo and hi must be given together (or "
+                         "neither, for the whole domain)")
+    if lo is None or hi is None:
+        return dlo.copy(), dhi.copy()
+    a = as_real_array(lo, "lo", dtype=np.float64, ndim=1)
+    b = as_real_array(hi, "hi", dtype=np.float64, ndim=1)
+    if a.shape != dlo.shape or b.shape != dlo.shape:
+        raise ValueError(f"the integration limits lo and hi must have shape {dlo.shape} (one "
+                         f"per axis), got {a.shape} and {b.shape}")
+    return a, b
+
+
+def _contract_vectors(c: np.ndarray, gs: list[np.ndarray]) -> np.ndarray:
+    """``sum c[i1..iN, ...] g1[i1] ... gN[iN]``: the value shape remains."""
+    out = c
+    for g in gs:
+        out = np.tensordot(g, out, axes=([0], [0]))
+    return out
+
+
+def tensor_bernstein_integrate(
+    c: ArrayLike, lo: ArrayLike, hi: ArrayLike, a: ArrayLike | None = None,
+    b: ArrayLike | None = None,
+) -> np.ndarray:
+    """The integral of a tensor Bernstein polynomial over the axis-aligned box ``[a, b]``.
+
+    Exact for the polynomial up to rounding: per axis the integrals of the basis functions
+    (:func:`bernstein_integrals`, times ``hi - lo``), then the contraction with ``c`` (float64).
+    Limits outside ``[lo, hi]`` integrate the polynomial extended there; ``b_a < a_a`` counts
+    that axis negatively (oriented, like :meth:`scipy.interpolate.BSpline.integrate`).
+
+    Parameters
+    ----------
+    c : array_like, shape (K_1, ..., K_N, *value_shape)
+        Coefficients.
+    lo, hi : array_like, shape (N,)
+        The polynomial's box.
+    a, b : array_like, shape (N,), optional
+        The integration box (both or neither; default ``lo, hi``).
+
+    Returns
+    -------
+    ndarray
+        Shape ``value_shape``; float32 if ``c`` is, else float64.
+    """
+    lo, hi = check_box(lo, hi)
+    ndim = lo.size
+    c = _check_coefficients(c, ndim)
+    a_, b_ = _check_limits(a, b, lo, hi)
+    width = hi - lo
+    gs = [width[i] * bernstein_integrals(c.shape[i] - 1, (a_[i] - lo[i]) / width[i],
+                                          (b_[i] - lo[i]) / width[i]) for i in range(ndim)]
+    out = _contract_vectors(c.astype(np.float64), gs)
+    return np.asarray(out).astype(result_dtype(c))
+
+
+def tensor_bspline_integrate(
+    t: tuple[ArrayLike, ...] | list[ArrayLike],
+    c: ArrayLike,
+    k: int | tuple[int, ...],
+    a: ArrayLike | None = None,
+    b: ArrayLike | None = None,
+    extrapolate: bool = True,
+) -> np.ndarray:
+    """The integral of a tensor-product B-spline over the axis-aligned box ``[a, b]``.
+
+    Per axis the integrals of the basis functions (:func:`bspline_integrals`, the
+    antiderivative spline), then the contraction with ``c`` (float64); exact up to rounding.
+
+    Parameters
+    ----------
+    t, c, k
+        As in :func:`tensor_bspline_evaluate`.
+    a, b : array_like, shape (N,), optional
+        The integration box (both or neither; default: the base intervals
+        ``[t_a[k_a], t_a[n_a]]``); ``b_a < a_a`` counts that axis negatively.
+    extrapolate : bool
+        Beyond the base intervals: integrate the extended end pieces (True) or take the spline
+        as 0 there (False).
+
+    Returns
+    -------
+    ndarray
+        Shape ``value_shape``; float32 if ``c`` is, else float64.
+    """
+    t, c, ks = check_bspline_args(t, c, k)
+    if not isinstance(extrapolate, (bool, np.bool_)):
+        raise TypeError(f"extrapolate must be a bool, got {extrapolate!r}")
+    ndim = len(t)
+    dlo = np.array([t[i][ks[i]] for i in range(ndim)])
+    dhi = np.array([t[i][c.shape[i]] for i in range(ndim)])
+    a_, b_ = _check_limits(a, b, dlo, dhi)
+    gs = [bspline_integrals(t[i], ks[i], float(a_[i]), float(b_[i]), bool(extrapolate))
+          for i in range(ndim)]
+    out = _contract_vectors(c.astype(np.float64), gs)
+    return np.asarray(out).astype(result_dtype(c))
