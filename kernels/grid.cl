@@ -7,6 +7,9 @@
  *   OUTSIDE  the outside rule, an OUTSIDE_* code of common.h ("raise" runs as extrapolate: the
  *            host has already checked that every point is inside)
  *   BSTEPS   trip count of the binary search, ceil(log2(cells)) of the largest non-uniform axis
+ *   FILL_LO, FILL_HI  optional: the bits of the value OUTSIDE_NAN writes (default NaN)
+ *   TIE_F64  grid_nearest only: 1 to take the half-way test in double in a float32 program
+ *            (the host sets it when the device has fp64)
  *
  * One work-item per point. Per axis k the cell i satisfies a[i] <= x < a[i+1], clipped to
  * [0, len-2] (so points on the last node, and points outside, use the edge cells). On a uniform
@@ -35,6 +38,17 @@
 #endif
 #ifndef BSTEPS
 #define BSTEPS 0
+#endif
+/* the value written outside under OUTSIDE_NAN: NaN, or the host's fill value (outside="fill")
+ * passed bit for bit as FILL_LO (float32; low 32 bits of a float64) and FILL_HI (high 32 bits) */
+#if defined(FILL_LO)
+#if REAL_IS_DOUBLE
+#define FILL_VALUE as_double(((ulong)(FILL_HI) << 32) | (ulong)(FILL_LO))
+#else
+#define FILL_VALUE as_float((uint)(FILL_LO))
+#endif
+#else
+#define FILL_VALUE REAL_NAN
 #endif
 #define NC (1 << N)
 #define META 5 /* per axis: node offset, cell offset, length, value stride, uniform flag (= UNI bit) */
@@ -123,8 +137,79 @@ kernel void grid_eval(const int n,
             for (int j = 0; j < nh; ++j)
                 c[j] = w0[k] * c[2 * j] + t[k] * c[2 * j + 1];
         }
-        out[gid * V + v] = nan_out ? REAL_NAN : c[0];
+        out[gid * V + v] = nan_out ? FILL_VALUE : c[0];
     }
+}
+
+/* Nearest node (method="nearest"), exactly scipy's RegularGridInterpolator rule: per axis the
+ * cell i of grid_eval (a[i] <= x < a[i+1], clipped to [0, len-2]), y = (x - a[i]) / (a[i+1] -
+ * a[i]) in double (scipy converts every input to float64; OpenCL double arithmetic is correctly
+ * rounded, so y has scipy's bits), and node i where y <= 0.5, else i + 1. Points outside the box
+ * get the edge node (extrapolate and clamp agree) or FILL_VALUE (OUTSIDE_NAN). Same tables as
+ * grid_eval but no reciprocal widths. Without TIE_F64 a float32 program tests y in float32. */
+#if !REAL_IS_DOUBLE && defined(TIE_F64) && TIE_F64
+#pragma OPENCL EXTENSION cl_khr_fp64 : enable
+typedef double tie_t;
+#else
+typedef real_t tie_t;
+#endif
+kernel void grid_nearest(const int n,
+                         global const real_t *restrict x,      /* (n, N) points */
+                         global real_t *restrict out,          /* (n, V) values */
+                         global const real_t *restrict axes,   /* concatenated nodes */
+                         global const real_t *restrict values, /* (L_0, ..., L_{N-1}, V) */
+                         global const int *restrict meta,      /* (N, META) */
+                         global const real_t *restrict unif)   /* (N, 2): a0, 1/h per axis */
+{
+    const int gid = get_global_id(0);
+    if (gid >= n)
+        return;
+    int base = 0;
+    int outflag = 0;
+#pragma unroll
+    for (int k = 0; k < N; ++k) {
+        const int noff = meta[META * k];
+        const int len = meta[META * k + 2];
+        const int stride = meta[META * k + 3];
+        global const real_t *a = axes + noff;
+        real_t xk = x[gid * N + k];
+        const real_t lo = a[0];
+        const real_t hi = a[len - 1];
+        if (OUTSIDE == OUTSIDE_CLAMP) {
+            xk = xk < lo ? lo : xk;
+            xk = xk > hi ? hi : xk;
+        }
+        outflag |= (xk < lo) | (xk > hi);
+        int i;
+        if ((UNI >> k) & 1) {
+            real_t s = (xk - unif[2 * k]) * unif[2 * k + 1];
+            s = s < REAL(0) ? REAL(0) : s;
+            s = s > (real_t)(len - 2) ? (real_t)(len - 2) : s;
+            i = (int)s;
+            i -= (i > 0 && xk < a[i]) ? 1 : 0;
+            i += (i < len - 2 && xk >= a[i + 1]) ? 1 : 0;
+        } else {
+            int b = 0;
+            int m = len - 1;
+#pragma unroll
+            for (int step = 0; step < BSTEPS; ++step) {
+                const int h = m >> 1;
+                b = (h > 0 && a[b + h] <= xk) ? b + h : b;
+                m -= h;
+            }
+            i = b;
+        }
+        const tie_t ai = (tie_t)a[i];
+        const tie_t y = ((tie_t)xk - ai) / ((tie_t)a[i + 1] - ai);
+        i += (y <= (tie_t)0.5) ? 0 : 1;
+        base += i * stride;
+    }
+    const int fill = (OUTSIDE == OUTSIDE_NAN) && outflag;
+#if V <= 16
+#pragma unroll
+#endif
+    for (int v = 0; v < V; ++v)
+        out[gid * V + v] = fill ? FILL_VALUE : values[base + v];
 }
 
 #if defined(__AVX512F__) && defined(LANES16)
@@ -262,9 +347,9 @@ kernel void GRID_LANES(const int n,
         vreal_t res = c[0];
         if (OUTSIDE == OUTSIDE_NAN) {
 #if REAL_IS_DOUBLE
-            res = __builtin_convertvector(outflag, long8) ? (vreal_t)(REAL_NAN) : res;
+            res = __builtin_convertvector(outflag, long8) ? (vreal_t)(FILL_VALUE) : res;
 #else
-            res = outflag ? (vreal_t)(REAL_NAN) : res;
+            res = outflag ? (vreal_t)(FILL_VALUE) : res;
 #endif
         }
         SCATTER(out + p0 * V + v, m, lane * V, res);

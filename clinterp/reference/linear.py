@@ -24,13 +24,26 @@ from .._validate import as_real_array, check_outside, result_dtype
 from ..errors import OutsideDomainError
 
 __all__ = [
+    "CUBIC_MIN_NODES",
+    "GRID_METHODS",
+    "GRID_OUTSIDE",
     "bilinear",
+    "check_fill_value",
     "check_grid",
+    "check_grid_outside",
+    "check_method",
     "find_cells",
+    "grid_cubic",
+    "grid_cubic_spline",
+    "grid_evaluate",
     "grid_interpolate",
+    "grid_nearest",
     "lerp",
     "line_parameter",
+    "nearest_indices",
     "nlinear_interpolate",
+    "not_a_knot_knots",
+    "not_a_knot_solve",
     "outside_mask",
 ]
 
@@ -375,3 +388,360 @@ def raise_outside(mask: np.ndarray) -> None:
         count=count,
         first_index=first,
     )
+
+
+# --------------------------------------------------------------------------------------------
+# methods of the rectilinear-grid interpolator: nearest, cubic (not-a-knot), fill values
+# --------------------------------------------------------------------------------------------
+
+#: interpolation methods on a rectilinear grid (the names of scipy's RegularGridInterpolator)
+GRID_METHODS: tuple[str, ...] = ("linear", "nearest", "cubic")
+#: outside rules of the grid methods: :data:`clinterp._validate.OUTSIDE_MODES` plus ``"fill"``
+#: (a given value outside: scipy's ``bounds_error=False, fill_value=<number>``)
+GRID_OUTSIDE: tuple[str, ...] = ("extrapolate", "clamp", "nan", "raise", "fill")
+#: nodes per axis that ``method="cubic"`` needs (scipy: "requires at least k+1 points")
+CUBIC_MIN_NODES = 4
+
+
+def check_method(method: str) -> str:
+    """Validate ``method=`` (one of :data:`GRID_METHODS`)."""
+    if not isinstance(method, str) or method not in GRID_METHODS:
+        raise ValueError(f"method must be one of {GRID_METHODS}, got {method!r}")
+    return method
+
+
+def check_fill_value(fill_value: object) -> float:
+    """A real number (finite, NaN or infinite) as a Python float; TypeError otherwise."""
+    if isinstance(fill_value, np.ndarray) and fill_value.ndim == 0:
+        fill_value = fill_value[()]
+    if isinstance(fill_value, (bool, np.bool_)) or not isinstance(
+        fill_value, (int, float, np.integer, np.floating)
+    ):
+        raise TypeError(
+            "fill_value must be a real number (finite, nan or inf), got "
+            f"{fill_value!r} ({type(fill_value).__name__})"
+        )
+    return float(fill_value)
+
+
+def check_grid_outside(outside: str, fill_value: object = None) -> tuple[str, float | None]:
+    """Validate an outside rule of :data:`GRID_OUTSIDE` with its ``fill_value``.
+
+    ``fill_value`` is required with ``outside="fill"`` and refused with every other rule.
+
+    Returns
+    -------
+    outside : str
+    fill_value : float or None
+        The fill as a float (None unless ``outside="fill"``).
+    """
+    if not isinstance(outside, str) or outside not in GRID_OUTSIDE:
+        raise ValueError(f"outside must be one of {GRID_OUTSIDE}, got {outside!r}")
+    if outside == "fill":
+        if fill_value is None:
+            raise ValueError("outside='fill' needs a fill_value (a real number), got None")
+        return outside, check_fill_value(fill_value)
+    if fill_value is not None:
+        raise ValueError(
+            f"fill_value={fill_value!r} conflicts with outside={outside!r}: a fill value is "
+            "only used with outside='fill'"
+        )
+    return outside, None
+
+
+def fill_in_dtype(fill_value: float, dtype: DTypeLike) -> np.ndarray:
+    """The fill value rounded to ``dtype`` as numpy assignment does (1e300 -> inf in float32)."""
+    with np.errstate(over="ignore"):
+        return np.asarray(fill_value, dtype=np.float64).astype(dtype)
+
+
+def _apply_outside_value(res: np.ndarray, mask: np.ndarray, outside: str,
+                         fill_value: float | None) -> np.ndarray:
+    """Write NaN (``"nan"``) or the fill (``"fill"``) at the outside points ``mask`` of the flat
+    result ``res`` (m, ...)."""
+    if outside == "nan":
+        res[mask] = np.nan
+    elif outside == "fill":
+        assert fill_value is not None
+        res[mask] = fill_in_dtype(fill_value, res.dtype)
+    return res
+
+
+def nearest_indices(a: np.ndarray, xk: np.ndarray) -> np.ndarray:
+    """Index of the nearest node of ``a`` for each ``xk``, by scipy's rule.
+
+    scipy's ``RegularGridInterpolator(method="nearest")``: the cell ``i`` of :func:`find_cells`
+    (``a[i] <= x < a[i+1]``, clipped to ``[0, len(a)-2]``), ``y = (x - a[i]) / (a[i+1] - a[i])``
+    in float64 (float32 inputs are converted first, as scipy does) and ``i`` where ``y <= 0.5``
+    (a point half-way between two nodes takes the lower one), else ``i + 1``. Points outside the
+    axis get its first or last node.
+    """
+    i = np.clip(np.searchsorted(a, xk, side="right") - 1, 0, a.size - 2)
+    a64 = np.asarray(a, dtype=np.float64)
+    x64 = np.asarray(xk, dtype=np.float64)
+    y = (x64 - a64[i]) / (a64[i + 1] - a64[i])
+    return np.where(y <= 0.5, i, i + 1)
+
+
+def _grid_prologue(
+    axes: Sequence[ArrayLike], values: ArrayLike, x: ArrayLike, outside: str,
+    fill_value: object,
+) -> tuple[list[np.ndarray], np.ndarray, np.ndarray, str, float | None, np.ndarray]:
+    """Validated ``axes, values`` (in the result dtype), flat points, rule, fill, outside mask;
+    raises for ``outside="raise"`` before any work."""
+    rule, fill = check_grid_outside(outside, fill_value)
+    dt = real_dtype(x=x, values=values)
+    ax, v = check_grid(axes, values, dt)
+    n = len(ax)
+    xa = _check_points(x, n, dt)
+    xf = xa.reshape(-1, n)
+    mask = outside_mask(ax, xf)
+    if rule == "raise" and mask.any():
+        raise_outside(mask)
+    return ax, v, xa, rule, fill, mask
+
+
+def grid_nearest(
+    axes: Sequence[ArrayLike], values: ArrayLike, x: ArrayLike, outside: str = "raise",
+    fill_value: float | None = None,
+) -> np.ndarray:
+    """Nearest-node interpolation on a rectilinear grid, bitwise scipy's ``method="nearest"``.
+
+    Parameters
+    ----------
+    axes : sequence of N array_like
+        Strictly increasing node coordinates per dimension (any lengths >= 2).
+    values : array_like, shape (len(axes[0]), ..., len(axes[N-1]), *S)
+        Node values.
+    x : array_like, shape (..., N)
+        Points.
+    outside : {"raise", "extrapolate", "clamp", "nan", "fill"}
+        Points outside the grid box: raise :class:`~clinterp.errors.OutsideDomainError` (before
+        any work), take the nearest node of the box (``"extrapolate"`` and ``"clamp"`` agree
+        here, as scipy's ``fill_value=None`` does), NaN, or ``fill_value``.
+    fill_value : float, optional
+        The value outside with ``outside="fill"`` (required there, refused otherwise); rounded
+        to the result dtype.
+
+    Returns
+    -------
+    ndarray, shape x.shape[:-1] + S
+        ``values`` at the nearest node per axis (:func:`nearest_indices`), in
+        ``result_dtype(x, values)``.
+    """
+    ax, v, xa, rule, fill, mask = _grid_prologue(axes, values, x, outside, fill_value)
+    n = len(ax)
+    xf = xa.reshape(-1, n)
+    idx = tuple(nearest_indices(ax[k], xf[:, k]) for k in range(n))
+    res = np.array(v[idx], dtype=v.dtype)
+    _apply_outside_value(res, mask, rule, fill)
+    return res.reshape(xa.shape[:-1] + v.shape[n:])
+
+
+def not_a_knot_knots(a: ArrayLike) -> np.ndarray:
+    """Cubic not-a-knot knots on the nodes ``a`` (n >= 4): ``a[0]`` and ``a[-1]`` four times,
+    the interior nodes but ``a[1]`` and ``a[-2]`` once (n + 4 knots, n coefficients); scipy's
+    ``make_interp_spline(k=3)`` and ``make_ndbspl`` use the same."""
+    a = np.asarray(a, dtype=np.float64)
+    return np.concatenate([np.full(4, a[0]), a[2:-2], np.full(4, a[-1])])
+
+
+def not_a_knot_solve(a: ArrayLike, y: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+    """Coefficients of the cubic not-a-knot spline through ``(a[s], y[s])`` (along axis 0).
+
+    Solves the collocation system ``sum_j N_j(a_s) c_j = y_s`` exactly (in float64): the
+    matrix is banded (at most 3 sub- and 3 super-diagonals for these knots) and totally
+    positive, so Gaussian elimination without pivoting is backward stable (de Boor and Pinkus,
+    "Backward error analysis for totally positive linear systems", Numer. Math. 27, 1977) and
+    costs ``O(n)`` per right-hand side.
+
+    Parameters
+    ----------
+    a : array_like, shape (n,)
+        Strictly increasing nodes, n >= 4.
+    y : array_like, shape (n, ...)
+        Values at the nodes (any trailing shape).
+
+    Returns
+    -------
+    t : ndarray, shape (n + 4,)
+        The knots (:func:`not_a_knot_knots`).
+    c : ndarray, shape y.shape
+        The coefficients, float64.
+    """
+    from .bspline import _local_basis, find_interval
+
+    a = np.asarray(a, dtype=np.float64)
+    n = a.size
+    if n < CUBIC_MIN_NODES:
+        raise ValueError(f"the cubic not-a-knot spline needs at least {CUBIC_MIN_NODES} nodes, "
+                         f"got {n}")
+    y = np.asarray(y, dtype=np.float64)
+    if y.shape[:1] != (n,):
+        raise ValueError(f"y must have shape ({n}, ...) for {n} nodes, got {y.shape}")
+    t = not_a_knot_knots(a)
+    rows = find_interval(t, 3, a)
+    local = _local_basis(t, 3, a, rows, 0)  # N_{i-3..i}(a_s), i = rows[s]
+    kl = ku = 3
+    band = np.zeros((n, kl + ku + 1))  # band[s, d] = A[s, s + d - kl]
+    for s in range(n):
+        for q in range(4):
+            d = int(rows[s]) - 3 + q - s + kl
+            if not 0 <= d <= kl + ku:  # pragma: no cover - guaranteed by the knots
+                raise AssertionError("collocation entry outside the band")
+            band[s, d] = local[s, q]
+    c = y.reshape(n, -1).copy()
+    w = band.tolist()  # scalar arithmetic on Python floats: the loops below are O(n)
+    for p in range(n):
+        piv = w[p][kl]
+        for q in range(p + 1, min(n, p + kl + 1)):
+            f = w[q][p - q + kl]
+            if f == 0.0:
+                continue
+            f /= piv
+            for col in range(p, min(n, p + ku + 1)):
+                w[q][col - q + kl] -= f * w[p][col - p + kl]
+            c[q] -= f * c[p]
+    for p in range(n - 1, -1, -1):
+        acc = c[p].copy()
+        for col in range(p + 1, min(n, p + ku + 1)):
+            acc -= w[p][col - p + kl] * c[col]
+        c[p] = acc / w[p][kl]
+    return t, c.reshape(y.shape)
+
+
+def check_cubic_grid(axes: Sequence[np.ndarray]) -> None:
+    """Raise ValueError unless every axis has :data:`CUBIC_MIN_NODES` nodes (scipy's rule)."""
+    for k, a in enumerate(axes):
+        if len(a) < CUBIC_MIN_NODES:
+            raise ValueError(
+                f"method='cubic' needs at least {CUBIC_MIN_NODES} nodes per axis (as scipy's "
+                f"RegularGridInterpolator), got {len(a)} nodes on axes[{k}]"
+            )
+
+
+def grid_cubic_spline(
+    axes: Sequence[ArrayLike], values: ArrayLike
+) -> tuple[tuple[np.ndarray, ...], np.ndarray]:
+    """Knots and coefficients of the tensor cubic not-a-knot spline interpolating a grid.
+
+    The tensor interpolation system is the Kronecker product of the per-axis collocation
+    matrices, so its exact solution is one :func:`not_a_knot_solve` along each axis in turn
+    (the spline scipy's ``RegularGridInterpolator(method="cubic")`` defines through
+    ``make_ndbspl``, there solved iteratively).
+
+    Parameters
+    ----------
+    axes : sequence of N array_like
+        Strictly increasing nodes, at least 4 per axis.
+    values : array_like, shape (len(axes[0]), ..., len(axes[N-1]), *S)
+        Node values.
+
+    Returns
+    -------
+    t : tuple of N ndarray
+        Knots per axis (float64), ``len(t[k]) == len(axes[k]) + 4``.
+    c : ndarray, shape values.shape
+        float64 coefficients of the degree-3 tensor B-spline ``(t, c, 3)``.
+    """
+    ax, v = check_grid(axes, values, np.float64)
+    check_cubic_grid(ax)
+    c = v
+    knots = []
+    for k, a in enumerate(ax):
+        t, ck = not_a_knot_solve(a, np.moveaxis(c, k, 0))
+        c = np.moveaxis(ck, 0, k)
+        knots.append(t)
+    return tuple(knots), np.ascontiguousarray(c)
+
+
+def cubic_spline_evaluate(
+    axes: Sequence[np.ndarray], t: tuple[np.ndarray, ...], c: np.ndarray, x: np.ndarray,
+    outside: str, fill_value: float | None, mask: np.ndarray | None = None,
+) -> np.ndarray:
+    """Evaluate the spline of :func:`grid_cubic_spline` at validated points ``x`` (..., N) in
+    the dtype of ``x`` under a validated rule (``"raise"`` is checked by the caller)."""
+    from .tensor import tensor_bspline_evaluate
+
+    n = len(axes)
+    xf = x.reshape(-1, n)
+    if outside == "clamp":
+        lo = np.array([a[0] for a in axes], dtype=xf.dtype)
+        hi = np.array([a[-1] for a in axes], dtype=xf.dtype)
+        xf = np.clip(xf, lo, hi)
+    res = tensor_bspline_evaluate(t, c.astype(x.dtype, copy=False), 3, xf,
+                                  extrapolate=outside != "nan")
+    if outside == "fill":
+        if mask is None:
+            mask = outside_mask(axes, xf)
+        res = np.array(res, copy=True)
+        _apply_outside_value(res, mask, outside, fill_value)
+    return res.reshape(x.shape[:-1] + c.shape[n:])
+
+
+def grid_cubic(
+    axes: Sequence[ArrayLike], values: ArrayLike, x: ArrayLike, outside: str = "raise",
+    fill_value: float | None = None,
+) -> np.ndarray:
+    """Tensor cubic not-a-knot spline interpolation on a rectilinear grid.
+
+    The exact form of scipy's ``RegularGridInterpolator(method="cubic")``
+    (:func:`grid_cubic_spline`, evaluated as a degree-3 tensor B-spline).
+
+    Parameters
+    ----------
+    axes, values, x
+        As in :func:`grid_nearest` (at least 4 nodes per axis).
+    outside : {"raise", "extrapolate", "clamp", "nan", "fill"}
+        Points outside the grid box: raise, extend the end polynomial pieces (scipy's
+        ``fill_value=None``), evaluate at the point clipped to the box, NaN, or ``fill_value``.
+    fill_value : float, optional
+        As in :func:`grid_nearest`.
+
+    Returns
+    -------
+    ndarray, shape x.shape[:-1] + S
+        In ``result_dtype(x, values)``: the coefficients are solved in float64 from the grid
+        rounded to that dtype and rounded to it once.
+    """
+    ax, v, xa, rule, fill, mask = _grid_prologue(axes, values, x, outside, fill_value)
+    check_cubic_grid(ax)
+    t, c = grid_cubic_spline(ax, v)
+    return cubic_spline_evaluate(ax, t, c.astype(v.dtype), xa, rule, fill, mask)
+
+
+def grid_evaluate(
+    axes: Sequence[ArrayLike], values: ArrayLike, x: ArrayLike, method: str = "linear",
+    outside: str = "raise", fill_value: float | None = None,
+) -> np.ndarray:
+    """Interpolate on a rectilinear grid with ``method`` (scipy's RegularGridInterpolator).
+
+    Parameters
+    ----------
+    axes, values, x
+        As in :func:`grid_interpolate`.
+    method : {"linear", "nearest", "cubic"}
+        :func:`grid_interpolate`, :func:`grid_nearest` or :func:`grid_cubic`.
+    outside : {"raise", "extrapolate", "clamp", "nan", "fill"}
+        As in :func:`grid_cubic`; ``"fill"`` writes ``fill_value`` at the outside points.
+    fill_value : float, optional
+        Required with ``outside="fill"``, refused otherwise.
+
+    Returns
+    -------
+    ndarray, shape x.shape[:-1] + S
+    """
+    check_method(method)
+    if method == "nearest":
+        return grid_nearest(axes, values, x, outside, fill_value)
+    if method == "cubic":
+        return grid_cubic(axes, values, x, outside, fill_value)
+    rule, fill = check_grid_outside(outside, fill_value)
+    if rule != "fill":
+        return grid_interpolate(axes, values, x, rule)
+    ax, v, xa, rule, fill, mask = _grid_prologue(axes, values, x, outside, fill_value)
+    res = grid_interpolate(ax, v, xa, "extrapolate")
+    n = len(ax)
+    flat = res.reshape((-1, *v.shape[n:]))
+    _apply_outside_value(flat, mask, rule, fill)
+    return flat.reshape(res.shape)
