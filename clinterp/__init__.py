@@ -24,6 +24,9 @@ _EXPORTS: dict[str, str] = {
     "TensorBernstein": "tensor",
     "TensorBSpline": "tensor",
     "GridInterpolator": "grid",
+    "PiecewiseBezier": "piecewise",
+    "design_matrix": "interpolate",
+    "make_interp_spline": "interpolate",
     "barycentric_coordinates": "barycentric",
     "barycentric_interpolate": "barycentric",
     "inside_simplex": "barycentric",
@@ -83,6 +86,7 @@ if TYPE_CHECKING:  # pragma: no cover
     )
     from .fitting import PowerPolynomial, fit_polynomial_1d, fit_tensor, fit_tensor_grid
     from .grid import GridInterpolator
+    from .interpolate import design_matrix, make_interp_spline
     from .io import (
         correct_file,
         correct_files,
@@ -91,6 +95,7 @@ if TYPE_CHECKING:  # pragma: no cover
         read_points,
         write_points,
     )
+    from .piecewise import PiecewiseBezier
     from .tensor import TensorBernstein, TensorBSpline
 
 

@@ -571,3 +571,54 @@ def test_dask_benchmark_tiny(tmp_path: Path) -> None:
     assert r["empty_task_s"] > 0 and r["task_bytes"] > len(b"PK") and r["result_bytes"] > 0
     text = bench_dask.markdown(r)
     assert "2 workers ≥ 1.6× 1 worker (files)" in text and "| clinterp.dask, 2 one-thread" in text
+
+
+# ------------------------------------------------- issue 13: the peers' features, tiny runs
+
+
+@pytest.mark.kernel
+def test_bspline_extra_benchmark_tiny() -> None:
+    """bench/bspline_extra.py: NURBS curves vs geomdl, periodic vs scipy, at a tiny size."""
+    from bench import bspline_extra
+
+    row = bspline_extra.run(200, 2000, 1)
+    assert row["nurbs_max_dev_f64"] < 1e-13 and row["periodic_max_dev_f64"] < 1e-13
+    assert "geomdl" in bspline_extra.markdown(row)
+
+
+@pytest.mark.kernel
+def test_design_matrix_benchmark_tiny() -> None:
+    from bench import design_matrix as bench_dm
+
+    row = bench_dm.run(2000, 1)
+    assert row["scipy_pts"] > 0 and row["ratio_f64"] > 0 and row["ratio_f32"] > 0
+    assert "| 2e+03 |" in bench_dm.markdown([row]) or "2000" in bench_dm.markdown([row])
+
+
+@pytest.mark.kernel
+def test_grid_benchmark_tiny() -> None:
+    from bench import grid as bench_grid
+
+    rows = bench_grid.run(6, 300, 300, 100, 1)
+    assert {r["method"] for r in rows} == {"linear", "nearest", "cubic"}
+    assert all(r["clinterp_pts"] > 0 and r["scipy_pts"] > 0 and r["ratio"] > 0 for r in rows)
+    assert "| cubic | float32 |" in bench_grid.markdown(rows)
+
+
+@pytest.mark.kernel
+def test_nurbs_benchmark_tiny() -> None:
+    from bench import nurbs as bench_nurbs
+
+    row = bench_nurbs.run(2000, 200, 1)
+    assert row["rational_f64_vs_geomdl"] > 0 and row["dev_f64"] < 1e-13
+    assert "geomdl" in bench_nurbs.markdown(row)
+
+
+@pytest.mark.kernel
+def test_piecewise_benchmark_tiny() -> None:
+    from bench import piecewise as bench_pw
+
+    rows = bench_pw.piecewise_rows(2000, [3], [10], 1) + bench_pw.rational_rows(200, [2], 1)
+    assert {r["kind"] for r in rows} >= {"rational"} and len(rows) == 2
+    assert all(r["ratio_f64"] > 0 and r["ratio_f32"] > 0 for r in rows)
+    assert "geomdl" in bench_pw.markdown(rows, 1)

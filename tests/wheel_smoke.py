@@ -28,11 +28,27 @@ cases = {
     "TensorBSpline": (clinterp.TensorBSpline((t, t, t), rng.standard_normal((10, 10, 10)), 3), x3),
     "GridInterpolator": (
         clinterp.GridInterpolator([np.linspace(0, 1, 5)] * 3, rng.random((5, 5, 5, 2))), x3),
+    "GridInterpolator(nearest)": (clinterp.GridInterpolator(
+        [np.linspace(0, 1, 5)] * 3, rng.random((5, 5, 5)), method="nearest"), x3),
+    "NURBS curve": (clinterp.BSpline(t, rng.standard_normal((10, 3)), 3,
+                                     w=rng.uniform(0.5, 2, 10)), x1),
+    "periodic BSpline": (clinterp.BSpline(t, rng.standard_normal(10), 3,
+                                          extrapolate="periodic"), 3 * x1 - 1),
+    "rational Bezier": (clinterp.Bezier(rng.standard_normal((6, 3)), w=rng.uniform(0.5, 2, 6)),
+                        x1),
+    "NURBS surface": (clinterp.TensorBSpline((t, t), rng.standard_normal((10, 10, 3)), 3,
+                                             w=rng.uniform(0.5, 2, (10, 10))), x3[:, :2]),
+    "PiecewiseBezier": (clinterp.PiecewiseBezier(rng.standard_normal((4, 5, 2)),
+                                                 np.linspace(0, 1, 6)), x1),
 }
 for name, (f, x) in cases.items():
     a, b = f(x), f(x, backend="numpy")
     np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
     print(f"{name}: opencl == numpy on {len(x)} points")
+dm = clinterp.design_matrix(x1, t, 3)  # scipy.sparse CSR from the kernel
+dm_ref = clinterp.design_matrix(x1, t, 3, backend="numpy")
+np.testing.assert_allclose(dm.toarray(), dm_ref.toarray(), rtol=1e-12, atol=1e-15)
+print("design_matrix: opencl == numpy")
 simplex = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]])
 np.testing.assert_allclose(clinterp.barycentric_coordinates(simplex, x3),
                            clinterp.barycentric_coordinates(simplex, x3, backend="numpy"),

@@ -5,9 +5,14 @@ against, and each kernel has a function here with the same signature. Modules:
 
 - :mod:`clinterp.reference.linear`: linear, bilinear, N-linear and rectilinear-grid interpolation.
 - :mod:`clinterp.reference.barycentric`: barycentric coordinates and interpolation on simplices.
-- :mod:`clinterp.reference.bernstein`: Bernstein bases, power-basis conversion, de Casteljau.
-- :mod:`clinterp.reference.bspline`: Cox-de Boor bases, de Boor (two forms), uniform cubic.
-- :mod:`clinterp.reference.tensor`: tensor-product Bernstein / B-spline polynomials.
+- :mod:`clinterp.reference.bernstein`: Bernstein bases, power-basis conversion, de Casteljau,
+  rational Bezier curves, Bezier antiderivatives and integrals.
+- :mod:`clinterp.reference.bspline`: Cox-de Boor bases, de Boor (two forms), uniform cubic,
+  NURBS, periodic evaluation, antiderivatives, integrals, knot insertion (Boehm).
+- :mod:`clinterp.reference.tensor`: tensor-product Bernstein / B-spline polynomials, rational
+  ones (NURBS surfaces and volumes), integrals over a box.
+- :mod:`clinterp.reference.interpolate`: B-spline design matrices (scipy's BSPLVB form).
+- :mod:`clinterp.reference.piecewise`: piecewise Bernstein polynomials (BPoly layout).
 """
 
 from __future__ import annotations
@@ -15,7 +20,7 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-_MODULES = ("linear", "barycentric", "bernstein", "bspline", "tensor")
+_MODULES = ("linear", "barycentric", "bernstein", "bspline", "tensor", "interpolate", "piecewise")
 
 
 def __getattr__(name: str) -> Any:
