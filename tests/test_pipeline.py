@@ -282,3 +282,77 @@ def test_cli_copc_output_is_one_line(tmp_path: Path, model) -> None:
     assert len(lines) == 1 and "writing COPC (.copc.laz) is not supported" in lines[0]
     assert "write .laz instead" in lines[0] and "Traceback" not in p.stderr
     assert list(tmp_path.iterdir()) == [tmp_path / "m.npz"]
+
+
+# ------------------------------------------------------------------------ a full disk
+
+
+class _FullDisk:
+    """An output file on a device with ``room[0]`` bytes left: a write past it fails with
+    ENOSPC (so does ``os.copy_file_range``, which the LAS writer uses: see the test)."""
+
+    def __init__(self, f, room: list[int]) -> None:
+        self._f, self._room = f, room
+
+    def write(self, data) -> int:
+        n = len(data) if isinstance(data, (bytes, str)) else memoryview(data).nbytes
+        _take(self._room, n)
+        return self._f.write(data)
+
+    def __getattr__(self, name: str):
+        return getattr(self._f, name)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._f.close()
+
+
+def _take(room: list[int], n: int) -> None:
+    import errno
+
+    if n > room[0]:
+        raise OSError(errno.ENOSPC, "No space left on device")
+    room[0] -= n
+
+
+@pytest.mark.parametrize("ext", [".npy", ".xyz", ".ply", ".las"])
+def test_full_disk_is_one_line_and_leaves_nothing(tmp_path: Path, model, monkeypatch, capsys,
+                                                  ext: str) -> None:
+    """The disk fills up mid-file: the command says so in one line (exit 1), and neither the
+    output nor its temporary file is left; the input is untouched."""
+    from clinterp import cli
+    from clinterp.io import _base, las, npy, ply, text
+
+    real, real_copy = _base.open_output, os.copy_file_range
+    room = [200_000]
+
+    def small(path, mode="b", **kw):
+        return _FullDisk(real(path, mode, **kw), room)
+
+    def copy(src: int, dst: int, count: int, *args) -> int:  # the LAS writer's record copy
+        _take(room, count)
+        return real_copy(src, dst, count, *args)
+
+    for mod in (_base, las, npy, ply, text):
+        monkeypatch.setattr(mod, "open_output", small)
+    monkeypatch.setattr(os, "copy_file_range", copy)
+    x = RNG.uniform(-190, 190, (100_000, 3))
+    src = tmp_path / f"in{'.las' if ext == '.las' else '.npy'}"
+    if ext == ".las":
+        make_las(src, "1.2", 1, n=100_000, offsets=(0.0, 0.0, 0.0))
+    else:
+        np.save(src, x)
+    before = src.read_bytes()
+    model_path = tmp_path / "m.npz"
+    model.save(model_path)
+    rc = cli.main(["correct", "-m", str(model_path), str(src), str(tmp_path / f"out{ext}"),
+                   "--chunk", "10000", "--outside", "clamp"])
+    err = capsys.readouterr().err
+    assert rc == 1, err
+    assert err.strip().splitlines() == [
+        f"clinterp correct: error: [Errno 28] No space left on device: '{tmp_path}/out{ext}'"
+    ], err
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([src.name, "m.npz"])
+    assert src.read_bytes() == before

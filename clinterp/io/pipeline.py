@@ -37,6 +37,7 @@ deletes it, so no partial output ever appears under the final name.
 
 from __future__ import annotations
 
+import errno
 import math
 import queue
 import sys
@@ -699,7 +700,7 @@ def _run(model: Any, src: Path, src_fmt: str, out: Path, out_fmt: str, same: boo
         _join(stages)
         reader.close()
         atom.commit(companions)
-    except BaseException:
+    except BaseException as exc:
         stop.set()
         _join(stages)
         companions = writer.companions if writer is not None else []
@@ -707,6 +708,7 @@ def _run(model: Any, src: Path, src_fmt: str, out: Path, out_fmt: str, same: boo
             writer.abort()
         reader.close()
         atom.discard(companions)
+        _name_output(exc, out)
         raise
     finally:
         if bar is not None:
@@ -725,6 +727,17 @@ def _run(model: Any, src: Path, src_fmt: str, out: Path, out_fmt: str, same: boo
         bytes_out=out.stat().st_size,
         n_normals=n_normals,
     )
+
+
+#: errors of a write that cannot succeed (full disk, quota, file-size limit, read-only file system)
+_WRITE_ERRNOS = frozenset(getattr(errno, n) for n in ("ENOSPC", "EDQUOT", "EFBIG", "EROFS")
+                          if hasattr(errno, n))
+
+
+def _name_output(exc: BaseException, out: Path) -> None:
+    """Name the output in a write error that names no file (``f.write`` errors do not)."""
+    if isinstance(exc, OSError) and exc.filename is None and exc.errno in _WRITE_ERRNOS:
+        exc.filename = str(out)
 
 
 def _count_outside(xyz: np.ndarray, box: Any) -> int:
