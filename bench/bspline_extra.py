@@ -19,26 +19,14 @@ evaluator is built and warmed up before timing, and its result checked against t
 from __future__ import annotations
 
 import argparse
-import json
-import statistics
-import time
-from collections.abc import Callable
-from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-
-def _median_rates(calls: dict[str, Callable[[], Any]], n: int, repeat: int) -> dict[str, float]:
-    for f in calls.values():  # build and warm up
-        f()
-    times: dict[str, list[float]] = {k: [] for k in calls}
-    for _ in range(repeat):
-        for k, f in calls.items():
-            t = time.perf_counter()
-            f()
-            times[k].append(time.perf_counter() - t)
-    return {k: n / statistics.median(ts) for k, ts in times.items()}
+if __package__ or TYPE_CHECKING:
+    from ._common import add_output_args, fmt_rate, median_rates, write_outputs
+else:  # run as a file: python bench/bspline_extra.py
+    from _common import add_output_args, fmt_rate, median_rates, write_outputs
 
 
 def run(nurbs_points: int, periodic_points: int, repeat: int) -> dict[str, Any]:
@@ -69,7 +57,7 @@ def run(nurbs_points: int, periodic_points: int, repeat: int) -> dict[str, Any]:
     want = np.array(g.evaluate_list(xl))
     row["nurbs_max_dev_f64"] = float(np.abs(s64(x) - want).max())
     row["nurbs_max_dev_f32"] = float(np.abs(s32(x32).astype(np.float64) - want).max())
-    rates = _median_rates({
+    rates = median_rates({
         "geomdl": lambda: g.evaluate_list(xl),
         "clinterp_f64": lambda: s64(x),
         "clinterp_f32": lambda: s32(x32),
@@ -80,7 +68,7 @@ def run(nurbs_points: int, periodic_points: int, repeat: int) -> dict[str, Any]:
     xd = x[:nd]
     wantd = np.array([g.derivatives(float(u), order=1)[1] for u in xd])
     row["nurbs_d1_max_dev_f64"] = float(np.abs(s64(xd, 1) - wantd).max())
-    rates = _median_rates({
+    rates = median_rates({
         "geomdl": lambda: [g.derivatives(float(u), order=1) for u in xd],
         "clinterp_f64": lambda: s64(xd, 1),
     }, nd, repeat)
@@ -99,7 +87,7 @@ def run(nurbs_points: int, periodic_points: int, repeat: int) -> dict[str, Any]:
     ref = sci(xp)
     row["periodic_max_dev_f64"] = float(np.abs(p64(xp) - ref).max())
     row["periodic_max_dev_f32"] = float(np.abs(p32(xp32) - sci(xp32.astype(np.float64))).max())
-    rates = _median_rates({
+    rates = median_rates({
         "scipy": lambda: sci(xp),
         "clinterp_f64": lambda: p64(xp),
         "clinterp_f32": lambda: p32(xp32),
@@ -113,20 +101,12 @@ def run(nurbs_points: int, periodic_points: int, repeat: int) -> dict[str, Any]:
     got = np.array([bi.integrate(a, b) for a, b in lims])
     ref_i = np.array([si.integrate(a, b) for a, b in lims])
     row["integrate_max_dev"] = float(np.abs(got - ref_i).max())
-    rates = _median_rates({
+    rates = median_rates({
         "scipy": lambda: [si.integrate(a, b) for a, b in lims],
         "clinterp": lambda: [bi.integrate(a, b) for a, b in lims],
     }, len(lims), repeat)
     row.update({f"integrate_{key}_calls": v for key, v in rates.items()})
     return row
-
-
-def _r(v: float) -> str:
-    if v >= 1e6:
-        return f"{v / 1e6:.3g} M"
-    if v >= 1e3:
-        return f"{v / 1e3:.3g} k"
-    return f"{v:.3g}"
 
 
 def markdown(row: dict[str, Any]) -> str:
@@ -142,11 +122,11 @@ def markdown(row: dict[str, Any]) -> str:
         "| | geomdl (pure Python) | clinterp opencl f64 | clinterp opencl f32 "
         "| clinterp numpy f64 |",
         "| --- | ---: | ---: | ---: | ---: |",
-        f"| values | {_r(g)} | {_r(row['nurbs_clinterp_f64_pts'])} "
-        f"({row['nurbs_clinterp_f64_pts'] / g:.0f}x) | {_r(row['nurbs_clinterp_f32_pts'])} "
-        f"({row['nurbs_clinterp_f32_pts'] / g:.0f}x) | {_r(row['nurbs_numpy_ref_f64_pts'])} "
+        f"| values | {fmt_rate(g)} | {fmt_rate(row['nurbs_clinterp_f64_pts'])} "
+        f"({row['nurbs_clinterp_f64_pts'] / g:.0f}x) | {fmt_rate(row['nurbs_clinterp_f32_pts'])} "
+        f"({row['nurbs_clinterp_f32_pts'] / g:.0f}x) | {fmt_rate(row['nurbs_numpy_ref_f64_pts'])} "
         f"({row['nurbs_numpy_ref_f64_pts'] / g:.0f}x) |",
-        f"| first derivative | {_r(gd)} | {_r(row['nurbs_d1_clinterp_f64_pts'])} "
+        f"| first derivative | {fmt_rate(gd)} | {fmt_rate(row['nurbs_d1_clinterp_f64_pts'])} "
         f"({row['nurbs_d1_clinterp_f64_pts'] / gd:.0f}x) | | |",
         "",
         f"Largest deviation from geomdl: values f64 {row['nurbs_max_dev_f64']:.2g}, "
@@ -157,15 +137,17 @@ def markdown(row: dict[str, Any]) -> str:
         "",
         "| scipy BSpline periodic f64 | clinterp opencl f64 | clinterp opencl f32 |",
         "| ---: | ---: | ---: |",
-        f"| {_r(s)} | {_r(row['periodic_clinterp_f64_pts'])} "
-        f"({row['periodic_clinterp_f64_pts'] / s:.1f}x) | {_r(row['periodic_clinterp_f32_pts'])} "
+        f"| {fmt_rate(s)} | {fmt_rate(row['periodic_clinterp_f64_pts'])} "
+        f"({row['periodic_clinterp_f64_pts'] / s:.1f}x) "
+        f"| {fmt_rate(row['periodic_clinterp_f32_pts'])} "
         f"({row['periodic_clinterp_f32_pts'] / s:.1f}x) |",
         "",
         f"Largest deviation from scipy: f64 {row['periodic_max_dev_f64']:.2g}, f32 "
         f"{row['periodic_max_dev_f32']:.2g} (the float32 periodic map, see bspline_evaluate_cl).",
         "",
         "integrate(a, b), vector-valued c (3), calls/s: "
-        f"scipy {_r(row['integrate_scipy_calls'])}, clinterp {_r(row['integrate_clinterp_calls'])} "
+        f"scipy {fmt_rate(row['integrate_scipy_calls'])}, "
+        f"clinterp {fmt_rate(row['integrate_clinterp_calls'])} "
         f"({row['integrate_clinterp_calls'] / row['integrate_scipy_calls']:.2f}x); largest "
         f"deviation {row['integrate_max_dev']:.2g}.",
     ]
@@ -178,19 +160,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--nurbs-points", type=float, default=1e4)
     p.add_argument("--periodic-points", type=float, default=1e6)
     p.add_argument("--repeat", type=int, default=5)
-    p.add_argument("--markdown", default=None)
-    p.add_argument("--json", default=None)
+    add_output_args(p)
     a = p.parse_args(argv)
     if a.nurbs_points < 1 or a.periodic_points < 1 or a.repeat < 1:
         p.error("--nurbs-points, --periodic-points and --repeat must be >= 1")
     row = run(int(a.nurbs_points), int(a.periodic_points), a.repeat)
-    text = markdown(row)
-    print(text)
-    if a.markdown:
-        Path(a.markdown).write_text(text + "\n")
-    if a.json:
-        with open(a.json, "a") as f:
-            f.write(json.dumps({"type": "bspline_extra", **row}) + "\n")
+    write_outputs(a, markdown(row), {"type": "bspline_extra", **row})
     return 0
 
 

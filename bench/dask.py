@@ -40,7 +40,7 @@ import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 if __name__ == "__main__" and __package__ in (None, ""):
     # run as a file: this folder must not be on the path, or `import dask` finds this script
@@ -49,6 +49,11 @@ if __name__ == "__main__" and __package__ in (None, ""):
     sys.path.insert(0, str(_HERE.parent))
 
 import numpy as np
+
+if __package__ or TYPE_CHECKING:
+    from ._common import add_output_args, fmt_m, write_outputs
+else:  # run as a file (python bench/dask.py): its folder is off the path, its parent on it
+    from bench._common import add_output_args, fmt_m, write_outputs
 
 TARGETS = {"two_vs_one": 1.6, "two_vs_local": 1.0}  # the issue's targets, same run
 ARRAY_BLOCK = 1_000_000
@@ -256,10 +261,6 @@ def run(tiles: int, points: int, repeat: int, d: Path, array_points: int = 50_00
     return rec
 
 
-def _m(v: float) -> str:
-    return f"{v / 1e6:.3g} M"
-
-
 def markdown(r: dict[str, Any]) -> str:
     """The tables and the targets."""
     lines = [
@@ -275,7 +276,7 @@ def markdown(r: dict[str, Any]) -> str:
               "local_jobs1": "clinterp.correct_files jobs=1 (one process, every core)",
               "local_jobs2": "clinterp.correct_files jobs=2 (process pool per call)"}
     for k, label in labels.items():
-        lines.append(f"| {label} | {r[f'{k}_s']:.2f} | {_m(r[f'{k}_pts'])} |")
+        lines.append(f"| {label} | {r[f'{k}_s']:.2f} | {fmt_m(r[f'{k}_pts'])} |")
     lines += [
         "",
         f"Per file task beside its work: {r['overhead_per_file_s'] * 1e3:.1f} ms; an empty "
@@ -289,12 +290,12 @@ def markdown(r: dict[str, Any]) -> str:
         "",
         "| | points/s |",
         "| --- | ---: |",
-        f"| corrected on the workers, kept there (`persist`) | {_m(r['array_persist_pts'])} |",
-        f"| the same in blocks of {SMALL_BLOCK:.2g} rows | {_m(r['array_small_blocks_pts'])} |",
-        f"| the same in blocks of {LARGE_BLOCK:.2g} rows | {_m(r['array_large_blocks_pts'])} |",
+        f"| corrected on the workers, kept there (`persist`) | {fmt_m(r['array_persist_pts'])} |",
+        f"| the same in blocks of {SMALL_BLOCK:.2g} rows | {fmt_m(r['array_small_blocks_pts'])} |",
+        f"| the same in blocks of {LARGE_BLOCK:.2g} rows | {fmt_m(r['array_large_blocks_pts'])} |",
         f"| corrected and brought back (`compute`: 12 bytes/point to this process) "
-        f"| {_m(r['array_compute_pts'])} |",
-        f"| in-memory `model.correct` in one process | {_m(r['array_memory_pts'])} |",
+        f"| {fmt_m(r['array_compute_pts'])} |",
+        f"| in-memory `model.correct` in one process | {fmt_m(r['array_memory_pts'])} |",
         "",
         f"`compute` result bitwise equal to `model.correct`: {r['array_bitwise_equal']}. "
         f"Per array task beside its work (from the two block sizes): "
@@ -321,8 +322,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--array-points", type=float, default=5e7)
     p.add_argument("--repeat", type=int, default=3)
     p.add_argument("--dir", default=None, help="folder for the files (default: a temporary one)")
-    p.add_argument("--markdown", default=None)
-    p.add_argument("--json", default=None)
+    add_output_args(p)
     a = p.parse_args(argv)
     for name in ("tiles", "points", "array_points", "repeat"):
         if getattr(a, name) < 1:
@@ -332,13 +332,7 @@ def main(argv: list[str] | None = None) -> int:
         rec = run(a.tiles, int(a.points), a.repeat, d, int(a.array_points))
     finally:
         shutil.rmtree(d, ignore_errors=True)
-    text = markdown(rec)
-    print(text)
-    if a.markdown:
-        Path(a.markdown).write_text(text + "\n")
-    if a.json:
-        with open(a.json, "a") as f:
-            f.write(json.dumps(rec) + "\n")
+    write_outputs(a, markdown(rec), rec)
     return 0
 
 

@@ -20,14 +20,16 @@ matrices agree (indices identical, data within 1e-15 for float64).
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
-import time
 from collections.abc import Callable
-from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if __package__ or TYPE_CHECKING:
+    from ._common import add_output_args, alternate, fmt_m, write_outputs
+else:  # run as a file: python bench/design_matrix.py
+    from _common import add_output_args, alternate, fmt_m, write_outputs
 
 
 def run(m: int, repeat: int, degree: int = 3, spans: int = 100, seed: int = 13) -> dict[str, Any]:
@@ -47,17 +49,13 @@ def run(m: int, repeat: int, degree: int = 3, spans: int = 100, seed: int = 13) 
         "clinterp_f64": lambda: design_matrix(x, t, degree, stats=stats64),
         "clinterp_f32": lambda: design_matrix(x32, t, degree, stats=stats32),
     }
-    for f in calls.values():  # build and warm up
-        f()
-    times: dict[str, list[float]] = {k: [] for k in calls}
     kernel: dict[str, list[float]] = {"kernel_f64": [], "kernel_f32": []}
-    for _ in range(repeat):
-        for k, f in calls.items():
-            t0 = time.perf_counter()
-            f()
-            times[k].append(time.perf_counter() - t0)
+
+    def kernel_times() -> None:  # the device time the round's calls left in their stats
         kernel["kernel_f64"].append(stats64["kernel_s"])
         kernel["kernel_f32"].append(stats32["kernel_s"])
+
+    _, times = alternate(calls, repeat, after_round=kernel_times)  # built, warmed up first
     a, b = design_matrix(x, t, degree), BSpline.design_matrix(x, t, degree)
     row: dict[str, Any] = {
         "points": m, "degree": degree, "spans": spans, "repeat": repeat,
@@ -74,10 +72,6 @@ def run(m: int, repeat: int, degree: int = 3, spans: int = 100, seed: int = 13) 
     return row
 
 
-def _m(v: float) -> str:
-    return f"{v / 1e6:.3g} M"
-
-
 def markdown(rows: list[dict[str, Any]]) -> str:
     """The table."""
     r0 = rows[0]
@@ -92,7 +86,7 @@ def markdown(rows: list[dict[str, Any]]) -> str:
     ]
     for r in rows:
         same = "yes" if r["indices_identical"] and r["max_abs_diff_f64"] <= 1e-15 else "NO"
-        cells = [f"{_m(r[f'{k}_pts'])} ({1e3 * r[f'{k}_s']:.3g} ms)"
+        cells = [f"{fmt_m(r[f'{k}_pts'])} ({1e3 * r[f'{k}_s']:.3g} ms)"
                  for k in ("scipy", "clinterp_f64", "clinterp_f32", "kernel_f64", "kernel_f32")]
         lines.append(f"| {r['points']:.0e} | {' | '.join(cells)} | {r['ratio_f64']:.1f}x "
                      f"| {r['ratio_f32']:.1f}x | {same} (max diff {r['max_abs_diff_f64']:.1e}) |")
@@ -106,18 +100,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--repeat", type=int, default=5)
     p.add_argument("--degree", type=int, default=3)
     p.add_argument("--knots", type=int, default=100, help="interior knot spans")
-    p.add_argument("--markdown", default=None)
-    p.add_argument("--json", default=None)
+    add_output_args(p)
     a = p.parse_args(argv)
     rows = [run(int(s), a.repeat, a.degree, a.knots) for s in a.sizes]
-    text = markdown(rows)
-    print(text)
-    if a.markdown:
-        Path(a.markdown).write_text(text + "\n")
-    if a.json:
-        with open(a.json, "a") as f:
-            for row in rows:
-                f.write(json.dumps({"type": "design_matrix", **row}) + "\n")
+    write_outputs(a, markdown(rows), [{"type": "design_matrix", **row} for row in rows])
     return 0
 
 

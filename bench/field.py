@@ -23,14 +23,17 @@ correction per axis in millimetres and in float32 ulps, for the new and the form
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import time
 from collections.abc import Callable
-from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if __package__ or TYPE_CHECKING:
+    from ._common import add_output_args, fmt_m, median_rates, write_outputs
+else:  # run as a file: python bench/field.py
+    from _common import add_output_args, fmt_m, median_rates, write_outputs
 
 TARGETS = {"correct_vs_former": 0.9, "jacobian_vs_correct": 0.3}
 
@@ -78,17 +81,8 @@ def run(n: int, repeat: int, degree: int = 5) -> dict[str, Any]:
         "correct_f64": lambda: model.correct(x64),
         "jacobian_f64": lambda: model.jacobian(x64),
     }
-    for f in calls.values():  # build and warm up
-        f()
-    times: dict[str, list[float]] = {k: [] for k in calls}
-    for _ in range(repeat):
-        for k, f in calls.items():
-            t = time.perf_counter()
-            f()
-            times[k].append(time.perf_counter() - t)
     row: dict[str, Any] = {"n": n, "degree": degree, "repeat": repeat}
-    for k, ts in times.items():
-        row[f"{k}_pts"] = n / statistics.median(ts)
+    row.update({f"{k}_pts": v for k, v in median_rates(calls, n, repeat).items()})
     # scipy, for scale: 9 partials of the same polynomial in float64
     ns = min(n, 200_000)
     blo, bhi = model.box
@@ -114,10 +108,6 @@ def run(n: int, repeat: int, degree: int = 5) -> dict[str, Any]:
     return row
 
 
-def _m(v: float) -> str:
-    return f"{v / 1e6:.3g} M"
-
-
 def markdown(row: dict[str, Any]) -> str:
     """The table, the accuracy and the targets."""
     lines = [
@@ -127,9 +117,9 @@ def markdown(row: dict[str, Any]) -> str:
         "| former f32 | correct f32 | jacobian f32 | correct f64 | jacobian f64 "
         "| scipy NdBSpline 9 partials f64 |",
         "| ---: | ---: | ---: | ---: | ---: | ---: |",
-        f"| {_m(row['former_f32_pts'])} | {_m(row['correct_f32_pts'])} "
-        f"| {_m(row['jacobian_f32_pts'])} | {_m(row['correct_f64_pts'])} "
-        f"| {_m(row['jacobian_f64_pts'])} | {_m(row['scipy_jacobian_f64_pts'])} |",
+        f"| {fmt_m(row['former_f32_pts'])} | {fmt_m(row['correct_f32_pts'])} "
+        f"| {fmt_m(row['jacobian_f32_pts'])} | {fmt_m(row['correct_f64_pts'])} "
+        f"| {fmt_m(row['jacobian_f64_pts'])} | {fmt_m(row['scipy_jacobian_f64_pts'])} |",
         "",
         "Deviation from the float64 correction, per axis x, y, z (2e5 points at x ~ 5e5, "
         "y ~ 5.2e6):",
@@ -160,17 +150,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--points", type=float, default=1e7)
     p.add_argument("--repeat", type=int, default=5)
     p.add_argument("--degree", type=int, default=5)
-    p.add_argument("--markdown", default=None)
-    p.add_argument("--json", default=None)
+    add_output_args(p)
     a = p.parse_args(argv)
     row = run(int(a.points), a.repeat, a.degree)
-    text = markdown(row)
-    print(text)
-    if a.markdown:
-        Path(a.markdown).write_text(text + "\n")
-    if a.json:
-        with open(a.json, "a") as f:
-            f.write(json.dumps({"type": "field", **row}) + "\n")
+    write_outputs(a, markdown(row), {"type": "field", **row})
     return 0
 
 

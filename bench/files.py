@@ -33,9 +33,14 @@ import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if __package__ or TYPE_CHECKING:
+    from ._common import add_output_args, fmt_m, write_outputs
+else:  # run as a file: python bench/files.py
+    from _common import add_output_args, fmt_m, write_outputs
 
 TARGETS = {  # the issue's targets, same run
     "las_vs_laspy": 1.5, "las_vs_cp": 0.25, "laz_vs_laspy1": 1.6, "npy32_vs_memory": 0.5,
@@ -180,10 +185,6 @@ def run(n: int, repeat: int, d: Path, seed: int = 0, rss: bool = True,
     return rows
 
 
-def _m(v: float | None) -> str:
-    return "–" if v is None else f"{v / 1e6:.3g} M"
-
-
 def markdown(rows: list[dict[str, Any]]) -> str:
     """The table and the targets."""
     lines = [
@@ -193,10 +194,11 @@ def markdown(rows: list[dict[str, Any]]) -> str:
     ]
     for r in rows:
         lines.append(
-            f"| {r['kind']} | {r['MB']:.0f} | {_m(r['serial_pts'])} | {_m(r['pipelined_pts'])} "
-            f"| {max(r['serial_MBs'], r['pipelined_MBs']):.0f} | {r['cp_MBs']:.0f} "
-            f"| {_m(r.get('laspy_pts'))} | {_m(r.get('laspy1_pts'))} "
-            f"| {_m(r.get('memory_pts'))} | {r.get('peak_rss_MB', float('nan')):.0f} |")
+            f"| {r['kind']} | {r['MB']:.0f} | {fmt_m(r['serial_pts'])} "
+            f"| {fmt_m(r['pipelined_pts'])} | {max(r['serial_MBs'], r['pipelined_MBs']):.0f} "
+            f"| {r['cp_MBs']:.0f} "
+            f"| {fmt_m(r.get('laspy_pts'))} | {fmt_m(r.get('laspy1_pts'))} "
+            f"| {fmt_m(r.get('memory_pts'))} | {r.get('peak_rss_MB', float('nan')):.0f} |")
     by = {r["kind"]: r for r in rows}
     checks = [
         ("`.las` ≥ 1.5× laspy read+write", by.get("las", {}).get("vs_laspy"),
@@ -226,8 +228,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--dir", default=None, help="folder for the files (default: a temporary one)")
     p.add_argument("--no-rss", action="store_true", help="skip the peak-RSS subprocesses")
     p.add_argument("--kinds", default="las,laz,npy32,npy64", help="which files (comma list)")
-    p.add_argument("--markdown", default=None)
-    p.add_argument("--json", default=None)
+    add_output_args(p)
     a = p.parse_args(argv)
     d = Path(tempfile.mkdtemp(prefix="clinterp-bench-files-", dir=a.dir))
     try:
@@ -235,14 +236,7 @@ def main(argv: list[str] | None = None) -> int:
                    kinds=tuple(a.kinds.split(",")))
     finally:
         shutil.rmtree(d, ignore_errors=True)
-    text = markdown(rows)
-    print(text)
-    if a.markdown:
-        Path(a.markdown).write_text(text + "\n")
-    if a.json:
-        with open(a.json, "a") as f:
-            for r in rows:
-                f.write(json.dumps(r) + "\n")
+    write_outputs(a, markdown(rows), rows)
     return 0
 
 

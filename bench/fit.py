@@ -27,9 +27,14 @@ import subprocess
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if __package__ or TYPE_CHECKING:
+    from ._common import add_output_args, write_outputs
+else:  # run as a file: python bench/fit.py
+    from _common import add_output_args, write_outputs
 
 TARGETS = {"speed_vs_lstsq": 1.0, "memory_vs_lstsq": 1 / 8, "big_rss_gb": 1.0}
 
@@ -158,8 +163,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--big", type=float, default=1e7, help="0 skips the large run")
     p.add_argument("--degree", type=int, default=5)
     p.add_argument("--repeat", type=int, default=3)
-    p.add_argument("--markdown", default=None)
-    p.add_argument("--json", default=None)
+    add_output_args(p)
     p.add_argument("--child", default=None, help=argparse.SUPPRESS)
     p.add_argument("--out", default=None, help=argparse.SUPPRESS)
     a = p.parse_args(argv)
@@ -170,13 +174,7 @@ def main(argv: list[str] | None = None) -> int:
 
     with tempfile.TemporaryDirectory() as d:
         s = run(int(a.samples), int(a.big), a.degree, a.repeat, Path(d))
-    text = markdown(s)
-    print(text)
-    if a.markdown:
-        Path(a.markdown).write_text(text + "\n")
-    if a.json:
-        with open(a.json, "a") as f:
-            f.write(json.dumps({"type": "fit", **s}) + "\n")
+    write_outputs(a, markdown(s), {"type": "fit", **s})
     return 0
 
 

@@ -19,13 +19,17 @@ values and points, converted to float64).
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import time
-from pathlib import Path
-from typing import Any
+from functools import partial
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if __package__ or TYPE_CHECKING:
+    from ._common import add_output_args, alternate, fmt_m, write_outputs
+else:  # run as a file: python bench/grid.py
+    from _common import add_output_args, alternate, fmt_m, write_outputs
 
 METHODS = ("linear", "nearest", "cubic")
 
@@ -42,13 +46,6 @@ def build(g: int, n: int, seed: int = 13) -> tuple[list[np.ndarray], np.ndarray,
     hi = np.array([a[-1] for a in axes])
     x = lo + (hi - lo) * rng.random((n, 3))
     return axes, values, x
-
-
-def _seconds(f: Any, x: np.ndarray) -> float:
-    """Wall time of one call ``f(x)``."""
-    t = time.perf_counter()
-    f(x)
-    return time.perf_counter() - t
 
 
 def run(g: int, n: int, n_scipy: int, n_scipy_cubic: int, repeat: int) -> list[dict[str, Any]]:
@@ -75,10 +72,8 @@ def run(g: int, n: int, n_scipy: int, n_scipy_cubic: int, repeat: int) -> list[d
             f(xx[:100])  # kernel build and, for cubic, the coefficient solve
             first = time.perf_counter() - t
             f(xx)  # warm-up at full size
-            tc, ts = [], []
-            for _ in range(repeat):  # alternate, so machine noise hits both alike
-                tc.append(_seconds(f, xx))
-                ts.append(_seconds(sp, xs))
+            _, times = alternate({"clinterp": partial(f, xx), "scipy": partial(sp, xs)}, repeat,
+                                 warmup=False)  # warmed up above
             got = f(xx[:ns]).astype(np.float64)
             if dt == np.float32:  # scipy on the float32 inputs (grid, values, points)
                 sp32 = RegularGridInterpolator([a.astype(dt).astype(np.float64) for a in axes],
@@ -90,18 +85,14 @@ def run(g: int, n: int, n_scipy: int, n_scipy_cubic: int, repeat: int) -> list[d
             row = {
                 "method": method, "dtype": np.dtype(dt).name, "grid": g, "n": n,
                 "n_scipy": ns, "repeat": repeat,
-                "clinterp_pts": n / statistics.median(tc),
-                "scipy_pts": ns / statistics.median(ts),
+                "clinterp_pts": n / statistics.median(times["clinterp"]),
+                "scipy_pts": ns / statistics.median(times["scipy"]),
                 "first_call_s": first, "scipy_build_s": scipy_build,
                 "max_dev": float(np.max(np.abs(got - ref))),
             }
             row["ratio"] = row["clinterp_pts"] / row["scipy_pts"]
             rows.append(row)
     return rows
-
-
-def _m(v: float) -> str:
-    return f"{v / 1e6:.3g} M"
 
 
 def markdown(rows: list[dict[str, Any]]) -> str:
@@ -119,13 +110,14 @@ def markdown(rows: list[dict[str, Any]]) -> str:
     ]
     for r in rows:
         lines.append(
-            f"| {r['method']} | {r['dtype']} | {_m(r['clinterp_pts'])} | {_m(r['scipy_pts'])} "
-            f"| {r['n_scipy']:.0e} | {r['ratio']:.1f}x | {r['max_dev']:.2g} "
-            f"| {r['first_call_s']:.3f} |")
+            f"| {r['method']} | {r['dtype']} | {fmt_m(r['clinterp_pts'])} "
+            f"| {fmt_m(r['scipy_pts'])} | {r['n_scipy']:.0e} | {r['ratio']:.1f}x "
+            f"| {r['max_dev']:.2g} | {r['first_call_s']:.3f} |")
     return "\n".join(lines) + "\n"
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Command line (see the module docstring)."""
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--grid", type=int, default=30, help="nodes per axis (default 30)")
     p.add_argument("--points", type=float, default=1e6, help="clinterp points (default 1e6)")
@@ -134,16 +126,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--scipy-cubic-points", type=float, default=1e5,
                    help="scipy points for cubic (default 1e5)")
     p.add_argument("--repeat", type=int, default=5)
-    p.add_argument("--markdown", type=Path, help="write the table here")
-    p.add_argument("--json", type=Path, help="write the rows here")
+    add_output_args(p, json_lines=False)
     a = p.parse_args(argv)
     rows = run(a.grid, int(a.points), int(a.scipy_points), int(a.scipy_cubic_points), a.repeat)
-    text = markdown(rows)
-    print(text)
-    if a.markdown:
-        a.markdown.write_text(text)
-    if a.json:
-        a.json.write_text(json.dumps(rows, indent=1))
+    write_outputs(a, markdown(rows), rows, json_lines=False)
     return 0
 
 

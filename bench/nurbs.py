@@ -25,14 +25,15 @@ geomdl points, relative to ``max|c|``.
 from __future__ import annotations
 
 import argparse
-import json
-import statistics
-import time
 from collections.abc import Callable
-from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if __package__ or TYPE_CHECKING:
+    from ._common import add_output_args, fmt_m, median_rates, write_outputs
+else:  # run as a file: python bench/nurbs.py
+    from _common import add_output_args, fmt_m, median_rates, write_outputs
 
 
 def build(degree: int, nctrl: int, seed: int = 7) -> dict[str, Any]:
@@ -62,19 +63,6 @@ def geomdl_surface(p: dict[str, Any]) -> Any:
     return s
 
 
-def _median_rates(calls: dict[str, tuple[Callable[[], Any], int]], repeat: int
-                  ) -> dict[str, float]:
-    for f, _ in calls.values():  # build and warm up
-        f()
-    times: dict[str, list[float]] = {k: [] for k in calls}
-    for _ in range(repeat):
-        for k, (f, _) in calls.items():
-            t0 = time.perf_counter()
-            f()
-            times[k].append(time.perf_counter() - t0)
-    return {f"{k}_pts": calls[k][1] / statistics.median(ts) for k, ts in times.items()}
-
-
 def run(n: int, ng: int, repeat: int, degree: int = 3, nctrl: int = 10) -> dict[str, Any]:
     """Measure; returns one row (points/s, ratios, accuracy)."""
     from clinterp import TensorBernstein, TensorBSpline
@@ -95,16 +83,17 @@ def run(n: int, ng: int, repeat: int, degree: int = 3, nctrl: int = 10) -> dict[
     wb = rng_b.uniform(0.5, 2.0, (degree + 1, degree + 1)).astype(np.float32)
     ev["bezier_rational_f32"] = TensorBernstein(cb, w=wb)
     ev["bezier_plain_f32"] = TensorBernstein(cb, ndim=2)
-    calls: dict[str, tuple[Callable[[], Any], int]] = {}
+    calls: dict[str, Callable[[], Any]] = {}
     for key, e in ev.items():
         xx = x32 if key.endswith("32") else x64
-        calls[key] = ((lambda e=e, xx=xx: e(xx)), n)
+        calls[key] = lambda e=e, xx=xx: e(xx)
     surf = geomdl_surface(p)
     xg = x64[:ng].tolist()
-    calls["geomdl"] = ((lambda: surf.evaluate_list(xg)), ng)
+    calls["geomdl"] = lambda: surf.evaluate_list(xg)
+    counts = {key: ng if key == "geomdl" else n for key in calls}
     row: dict[str, Any] = {"n": n, "n_geomdl": ng, "degree": degree, "ctrlpts": nctrl,
                            "repeat": repeat}
-    row.update(_median_rates(calls, repeat))
+    row.update({f"{k}_pts": v for k, v in median_rates(calls, counts, repeat).items()})
     row["rational_f64_vs_geomdl"] = row["rational_f64_pts"] / row["geomdl_pts"]
     row["rational_f32_vs_geomdl"] = row["rational_f32_pts"] / row["geomdl_pts"]
     for name in ("f32", "f64"):
@@ -122,10 +111,6 @@ def run(n: int, ng: int, repeat: int, degree: int = 3, nctrl: int = 10) -> dict[
     return row
 
 
-def _m(v: float) -> str:
-    return f"{v / 1e6:.3g} M"
-
-
 def markdown(row: dict[str, Any]) -> str:
     """The table."""
     lines = [
@@ -135,18 +120,18 @@ def markdown(row: dict[str, Any]) -> str:
         "",
         "| | float32 | float64 |",
         "| --- | ---: | ---: |",
-        f"| clinterp TensorBSpline(w=) | {_m(row['rational_f32_pts'])} "
-        f"| {_m(row['rational_f64_pts'])} |",
-        f"| clinterp TensorBSpline (no weights) | {_m(row['plain_f32_pts'])} "
-        f"| {_m(row['plain_f64_pts'])} |",
+        f"| clinterp TensorBSpline(w=) | {fmt_m(row['rational_f32_pts'])} "
+        f"| {fmt_m(row['rational_f64_pts'])} |",
+        f"| clinterp TensorBSpline (no weights) | {fmt_m(row['plain_f32_pts'])} "
+        f"| {fmt_m(row['plain_f64_pts'])} |",
         f"| rational / plain | {row['rational_vs_plain_f32']:.2f} "
         f"| {row['rational_vs_plain_f64']:.2f} |",
-        f"| geomdl NURBS.Surface.evaluate_list | | {_m(row['geomdl_pts'])} |",
+        f"| geomdl NURBS.Surface.evaluate_list | | {fmt_m(row['geomdl_pts'])} |",
         f"| clinterp rational / geomdl | {row['rational_f32_vs_geomdl']:.0f}x "
         f"| {row['rational_f64_vs_geomdl']:.0f}x |",
         f"| clinterp TensorBernstein(w=) degree {row['degree']} patch "
-        f"| {_m(row['bezier_rational_f32_pts'])} | |",
-        f"| clinterp TensorBernstein (no weights) | {_m(row['bezier_plain_f32_pts'])} | |",
+        f"| {fmt_m(row['bezier_rational_f32_pts'])} | |",
+        f"| clinterp TensorBernstein (no weights) | {fmt_m(row['bezier_plain_f32_pts'])} | |",
         f"| rational / plain (Bernstein) | {row['bezier_rational_vs_plain_f32']:.2f} | |",
         "",
         f"Max deviation from geomdl / max|c|: float64 {row['dev_f64']:.2g}, float32 "
@@ -163,19 +148,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--repeat", type=int, default=5)
     p.add_argument("--degree", type=int, default=3)
     p.add_argument("--ctrlpts", type=int, default=10)
-    p.add_argument("--markdown", default=None)
-    p.add_argument("--json", default=None)
+    add_output_args(p)
     a = p.parse_args(argv)
     if a.ctrlpts <= a.degree:
         p.error(f"--ctrlpts must exceed --degree ({a.degree}), got {a.ctrlpts}")
     row = run(int(a.points), int(a.geomdl_points), a.repeat, a.degree, a.ctrlpts)
-    text = markdown(row)
-    print(text)
-    if a.markdown:
-        Path(a.markdown).write_text(text + "\n")
-    if a.json:
-        with open(a.json, "a") as f:
-            f.write(json.dumps({"type": "nurbs", **row}) + "\n")
+    write_outputs(a, markdown(row), {"type": "nurbs", **row})
     return 0
 
 

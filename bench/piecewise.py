@@ -19,27 +19,23 @@ relative to the largest value) and reports points/s of both and their ratio.
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
-import time
 from collections.abc import Callable
-from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+if __package__ or TYPE_CHECKING:
+    from ._common import add_output_args, alternate, fmt_rate, write_outputs
+else:  # run as a file: python bench/piecewise.py
+    from _common import add_output_args, alternate, fmt_rate, write_outputs
 
-def _median_rate(calls: dict[str, Callable[[], Any]], n: int, repeat: int) -> dict[str, float]:
-    results = {k: f() for k, f in calls.items()}  # build, warm up
-    times: dict[str, list[float]] = {k: [] for k in calls}
-    for _ in range(repeat):
-        for k, f in calls.items():
-            t = time.perf_counter()
-            f()
-            times[k].append(time.perf_counter() - t)
-    rates = {k: n / statistics.median(ts) for k, ts in times.items()}
-    rates["_results"] = results  # type: ignore[assignment]
-    return rates
+
+def _median_rate(calls: dict[str, Callable[[], Any]], n: int, repeat: int
+                 ) -> tuple[dict[str, float], dict[str, Any]]:
+    """Points/s of each call (warmed up, alternating) and what its warm-up call returned."""
+    results, times = alternate(calls, repeat)
+    return {k: n / statistics.median(ts) for k, ts in times.items()}, results
 
 
 def _rel_dev(a: np.ndarray, b: np.ndarray) -> float:
@@ -68,10 +64,10 @@ def piecewise_rows(n: int, degrees: list[int], intervals: list[int], repeat: int
             bp = BPoly(c, xb)
             pp = PiecewiseBezier(c, xb)
             pp32 = PiecewiseBezier(c.astype(np.float32), xb.astype(np.float32))
-            r = _median_rate({"scipy": lambda bp=bp, x=x64: bp(x),
-                              "clinterp_f64": lambda pp=pp, x=x64: pp(x),
-                              "clinterp_f32": lambda pp32=pp32, x=x32: pp32(x)}, n, repeat)
-            res = r.pop("_results")  # type: ignore[arg-type]
+            r, res = _median_rate({"scipy": lambda bp=bp, x=x64: bp(x),
+                                   "clinterp_f64": lambda pp=pp, x=x64: pp(x),
+                                   "clinterp_f32": lambda pp32=pp32, x=x32: pp32(x)},
+                                  n, repeat)
             rows.append({
                 "kind": "piecewise", "n": n, "degree": k, "intervals": m,
                 "scipy_pts": r["scipy"], "clinterp_f64_pts": r["clinterp_f64"],
@@ -104,11 +100,10 @@ def rational_rows(n: int, degrees: list[int], repeat: int, seed: int = 14) -> li
         bz = Bezier(c, w=w)
         bz32 = Bezier(c.astype(np.float32), w=w.astype(np.float32))
         s32 = s.astype(np.float32)
-        r = _median_rate({"geomdl": lambda crv=crv, params=params: crv.evaluate_list(params),
-                          "clinterp_f64": lambda bz=bz, s=s: bz(s),
-                          "clinterp_f32": lambda bz32=bz32, s32=s32: bz32(s32)},
-                         n, repeat)
-        res = r.pop("_results")  # type: ignore[arg-type]
+        r, res = _median_rate({
+            "geomdl": lambda crv=crv, params=params: crv.evaluate_list(params),
+            "clinterp_f64": lambda bz=bz, s=s: bz(s),
+            "clinterp_f32": lambda bz32=bz32, s32=s32: bz32(s32)}, n, repeat)
         rows.append({
             "kind": "rational", "n": n, "degree": k, "intervals": 1,
             "scipy_pts": r["geomdl"], "clinterp_f64_pts": r["clinterp_f64"],
@@ -122,7 +117,7 @@ def rational_rows(n: int, degrees: list[int], repeat: int, seed: int = 14) -> li
 
 
 def _m(v: float) -> str:
-    return f"{v / 1e6:.3g} M" if v >= 1e5 else f"{v / 1e3:.3g} k"
+    return fmt_rate(v, "M" if v >= 1e5 else "k")
 
 
 def markdown(rows: list[dict[str, Any]], repeat: int) -> str:
@@ -160,21 +155,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--intervals", type=int, nargs="+", default=[10, 1000])
     p.add_argument("--rational-points", type=float, default=2000)
     p.add_argument("--repeat", type=int, default=5)
-    p.add_argument("--markdown", default=None)
-    p.add_argument("--json", default=None)
+    add_output_args(p)
     a = p.parse_args(argv)
     if a.points < 1 or a.rational_points < 1 or a.repeat < 1:
         p.error("--points, --rational-points and --repeat must be >= 1")
     rows = piecewise_rows(int(a.points), a.degrees, a.intervals, a.repeat)
     rows += rational_rows(int(a.rational_points), a.degrees, a.repeat)
-    text = markdown(rows, a.repeat)
-    print(text)
-    if a.markdown:
-        Path(a.markdown).write_text(text + "\n")
-    if a.json:
-        with open(a.json, "a") as f:
-            for r in rows:
-                f.write(json.dumps({"type": "piecewise", **r}) + "\n")
+    write_outputs(a, markdown(rows, a.repeat), [{"type": "piecewise", **r} for r in rows])
     return 0
 
 
