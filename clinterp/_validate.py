@@ -44,7 +44,8 @@ def result_dtype(*arrays: Any) -> np.dtype:
         dt = np.asarray(a).dtype if not isinstance(a, np.dtype) else a
         if dt.kind not in "biuf":
             raise TypeError(f"expected real numbers, got an array of dtype {dt}")
-        dtypes.append(dt)
+        # integers and booleans count as float64 (numpy promotes int16 with float32 to float32)
+        dtypes.append(dt if dt.kind == "f" else np.dtype(np.float64))
     dt = np.result_type(*dtypes, np.float32) if dtypes else np.dtype(np.float64)
     if dt.itemsize > 8:  # float128/longdouble: compute in float64
         dt = np.dtype(np.float64)

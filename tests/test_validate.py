@@ -36,6 +36,10 @@ def test_result_dtype_follows_numpy():
     assert result_dtype(np.float32(1), np.zeros(2, np.float32)) == np.float32
     assert result_dtype(np.zeros(2, np.float32), np.zeros(2)) == np.float64
     assert result_dtype(np.zeros(2, np.int64)) == np.float64
+    # small integers too (numpy alone would give float32 for int16 with float32)
+    for small in (np.int8, np.int16, np.uint8, np.uint16, np.bool_):
+        assert result_dtype(np.zeros(2, small)) == np.float64
+        assert result_dtype(np.zeros(2, small), np.zeros(2, np.float32)) == np.float64
     assert result_dtype(np.zeros(2, np.float16)) == np.float32
     with pytest.raises(TypeError, match="expected real numbers, got an array of dtype complex128"):
         result_dtype(np.zeros(2, complex))
