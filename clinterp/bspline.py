@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from . import engine
-from ._validate import as_real_array, check_backend, check_int, result_dtype
+from ._validate import as_real_array, check_backend, check_int, check_knots, result_dtype
 from .reference.bspline import (
     MAX_DEGREE,
     _check_limit,
@@ -33,6 +33,7 @@ from .reference.bspline import (
     check_extrapolate,
     check_weights,
     farin_to_standard_knots,
+    homogeneous_rows,
     rational_quotient_rule,
 )
 
@@ -63,11 +64,6 @@ _FORCE_GENERIC = False
 #: compile the float32 compensated-pair path even for knots that float32 holds exactly (tests use
 #: it to check that the pair path then gives the plain path's bits)
 _FORCE_PAIRS = False
-
-
-def _check_extrapolate(extrapolate: Any) -> bool | str:
-    """True, False or "periodic" (see :func:`clinterp.reference.bspline.check_extrapolate`)."""
-    return check_extrapolate(extrapolate)
 
 
 def _nonempty_range(t: np.ndarray, k: int) -> tuple[int, int] | None:
@@ -217,7 +213,10 @@ def bspline_evaluate_cl(
     w : array_like, shape (n,), optional
         Weights of a rational spline (NURBS), finite, ``> 0``, used in float64: the homogeneous
         coefficients ``(w_j c_j, w_j)`` are formed in float64 and rounded once to the
-        computation dtype.
+        computation dtype, with the weights scaled by a power of two that centres their
+        exponents on 0 (:func:`~clinterp.reference.bspline.homogeneous_rows`: exact, the curve
+        unchanged; weights beyond the float32 range, such as all near 1e-50, then work in
+        float32 too).
     device : optional
         Anything :func:`clinterp.engine.get_runtime` accepts.
     chunk : int, optional
@@ -268,7 +267,7 @@ def bspline_evaluate_cl(
     """
     t, c, k = _check_spline(t, c, k)
     nu = check_int(nu, "nu", 0)
-    extrapolate = _check_extrapolate(extrapolate)
+    extrapolate = check_extrapolate(extrapolate)
     n = t.size - k - 1
     if w is not None:
         w = check_weights(w, n)
@@ -291,8 +290,7 @@ def bspline_evaluate_cl(
         out = _launch(rt, dt, t, c.reshape(n, dim), k, nu, flat, extrapolate, False, chunk,
                       stats)
     else:
-        ch = np.concatenate([c.reshape(n, dim).astype(np.float64) * w[:, None], w[:, None]],
-                            axis=1)
+        ch = homogeneous_rows(c.reshape(n, dim).astype(np.float64), w)
         if nu == 0:  # homogeneous de Boor and the division, in one kernel
             out = _launch(rt, dt, t, ch, k, 0, flat, extrapolate, True, chunk, stats)
         else:  # derivatives 0..nu of (A, W) from the kernel, the quotient rule on the host
@@ -473,7 +471,7 @@ class BSpline:
         device: Any = None,
     ) -> None:
         self.t, self.c, self.k = _check_spline(t, c, k)
-        self.extrapolate: bool | str = _check_extrapolate(extrapolate)
+        self.extrapolate: bool | str = check_extrapolate(extrapolate)
         self.w: np.ndarray | None = (
             None if w is None else check_weights(w, self.t.size - self.k - 1)
         )
@@ -545,7 +543,7 @@ class BSpline:
 
         Parameters
         ----------
-        x : array_like, shape (m,)
+        x : array_like, shape (m,) or scalar
             Points.
         t : array_like, shape (n + k + 1,)
             Knots.
@@ -568,7 +566,7 @@ class BSpline:
         return (
             f"BSpline(n={self.c.shape[0]}, k={self.k}, value_shape={self.c.shape[1:]}, "
             f"base=[{self.t[self.k]}, {self.t[self.t.size - self.k - 1]}], "
-            f"extrapolate={self.extrapolate}, backend={self.backend!r}{rational})"
+            f"extrapolate={self.extrapolate!r}, backend={self.backend!r}{rational})"
         )
 
     def __call__(
@@ -623,7 +621,7 @@ class BSpline:
         """
         x = as_real_array(x, "x")
         nu = check_int(nu, "nu", 0)
-        ext = self.extrapolate if extrapolate is None else _check_extrapolate(extrapolate)
+        ext = self.extrapolate if extrapolate is None else check_extrapolate(extrapolate)
         be = self.backend if backend is None else check_backend(backend)
         dev = self.device if device is None else device
         if chunk is not None:
@@ -635,6 +633,25 @@ class BSpline:
         if be == "numpy":
             return bspline_evaluate(t, c, k, x, nu, ext, w=self.w)
         return bspline_evaluate_cl(t, c, k, x, nu, ext, w=self.w, device=dev, chunk=chunk)
+
+    @staticmethod
+    def _check_derivative_knots(t: np.ndarray, k: int, what: str) -> None:
+        """Raise ValueError (naming ``what``) unless ``t`` is a valid knot vector of degree ``k``.
+
+        A derivative object keeps the knots ``t[nu:-nu]`` of its spline, where an interior knot
+        of multiplicity ``k + 1`` (a jump) exceeds the derivative's ``k - nu + 1``; it is
+        evaluated through the original spline, but a new spline built from these knots would
+        be refused by every evaluator.
+        """
+        try:
+            check_knots(t, k)
+        except ValueError as exc:
+            raise ValueError(
+                f"{what} of this derivative: the result would have degree {k} on "
+                f"knots that are no valid knot vector ({exc}; the spline has an interior knot "
+                "of multiplicity k+1, a jump, and its derivative repeats it more than its "
+                "degree + 1 times)"
+            ) from None
 
     def _no_rational(self, what: str, hint: str) -> None:
         if self.w is not None:
@@ -702,12 +719,22 @@ class BSpline:
         ------
         NotImplementedError
             For a rational spline (its antiderivative is not a rational spline).
+        ValueError
+            For a derivative object ``s.derivative(m)`` whose antiderivative's knots are no
+            valid knot vector: ``s`` has an interior knot of multiplicity ``k + 1`` and
+            ``0 < nu < m`` (the knot would repeat more than ``k - m + nu + 1`` times).
         """
         self._no_rational("antiderivative", "integrate it numerically")
         nu = check_int(nu, "nu", 0, MAX_DEGREE - self.k)
         ta, ca, ka = bspline_antiderivative_coefficients(self.t, self.c, self.k, nu)
+        if self._parent is not None and nu > 0:
+            # a derivative's knots may repeat a knot k+2 times, or more after several orders
+            self._check_derivative_knots(ta, ka, "antiderivative")
         ext = False if self.extrapolate == "periodic" else self.extrapolate
-        return BSpline._new(ta, ca.astype(result_dtype(self.c), copy=False), ka, self, ext)
+        obj = BSpline._new(ta, ca.astype(result_dtype(self.c), copy=False), ka, self, ext)
+        if nu == 0:  # the same spline: a derivative object is still evaluated via its original
+            obj._parent = self._parent
+        return obj
 
     def integrate(self, a: float, b: float, extrapolate: bool | str | None = None) -> np.ndarray:
         """Definite integral from ``a`` to ``b`` (:meth:`scipy.interpolate.BSpline.integrate`).
@@ -737,7 +764,7 @@ class BSpline:
         """
         self._no_rational("integral", "integrate s(x) numerically (e.g. Gauss-Legendre per "
                           "knot span)")
-        ext = self.extrapolate if extrapolate is None else _check_extrapolate(extrapolate)
+        ext = self.extrapolate if extrapolate is None else check_extrapolate(extrapolate)
         a = _check_limit(a, "a")
         b = _check_limit(b, "b")
         anti = self._anti
@@ -767,11 +794,13 @@ class BSpline:
         Returns
         -------
         BSpline
-            Same degree, extrapolation rule, backend and device.
+            Same degree, extrapolation rule, backend and device. For a derivative object
+            (``s.derivative(nu)``) the refined derivative spline, as scipy's; it raises
+            ValueError where the derivative's knots are no valid knot vector (an interior
+            knot of multiplicity ``k + 1`` in ``s``).
         """
         if self._parent is not None:
-            raise ValueError("insert_knot of a derivative object: call it on the spline, "
-                             "then take the derivative")
+            self._check_derivative_knots(self.t, self.k, "insert_knot")
         tt, cc, ww = bspline_insert_knot(self.t, self.c, self.k, x, m,
                                          self.extrapolate == "periodic", w=self.w)
         return BSpline._new(tt, cc.astype(result_dtype(self.c), copy=False), self.k, self,

@@ -108,8 +108,8 @@ def design_matrix(
 
     Parameters
     ----------
-    x : array_like, shape (m,)
-        Points, finite, in any order.
+    x : array_like, shape (m,) or scalar
+        Points, finite, in any order (a scalar is one point, one row, as in scipy).
     t : array_like, shape (n + k + 1,)
         Knots, non-decreasing; checked like :class:`clinterp.BSpline`'s (finite, at least
         ``2k + 2``, multiplicity at most ``k + 1``, ``t[k] < t[n]``), a little stricter than

@@ -206,6 +206,24 @@ def test_antiderivative_rules():
     x = np.linspace(0, 1, 41)
     sc = SciBSpline(t, c, 3)  # (scipy's derivative() refuses these knots)
     np.testing.assert_allclose(ad(x, backend="numpy"), sc(x) - sc(0.0), rtol=0, atol=1e-12)
+    # an interior knot of multiplicity k+1 (a jump): the second derivative's antiderivative
+    # would be a degree-2 spline with a knot of multiplicity 4, which no evaluator accepts;
+    # refused when it is made, not when it is first evaluated
+    d2 = BSpline(t, np.arange(8.0), 3).derivative(2)
+    with pytest.raises(ValueError, match=r"antiderivative of this derivative: .*multiplicity"):
+        d2.antiderivative()
+    sm = SciBSpline(t, np.arange(8.0), 3)
+    xs = np.r_[x, 0.5 - 1e-9, 0.5 + 1e-9]
+    a2 = d2.antiderivative(2)  # degree 3 again: multiplicity 4 = k + 1 is fine
+    # a2 = s - s(0) - s'(0) x less the jumps of s and s' at 0.5 (the piecewise second
+    # derivative has none: a C^-1 join at a knot of multiplicity k + 1)
+    pl, pr = SciBSpline(t[:8], np.arange(4.0), 3), SciBSpline(t[4:], np.arange(4.0, 8.0), 3)
+    js, jd = pr(0.5) - pl(0.5), pr(0.5, 1) - pl(0.5, 1)
+    want = sm(xs) - sm(0.0) - sm(0.0, 1) * xs - np.where(xs >= 0.5, js + jd * (xs - 0.5), 0.0)
+    np.testing.assert_allclose(a2(xs, backend="numpy"), want, rtol=0, atol=1e-12)
+    a0 = d2.antiderivative(0)  # the same spline, still evaluated through the original
+    assert a0.k == 1
+    np.testing.assert_allclose(a0(xs), sm(xs, 2), rtol=0, atol=1e-12)
 
 
 # ------------------------------------------------------------------------------- integrate
@@ -350,6 +368,24 @@ def test_insert_knot_matches_scipy(backend, dtype, k):
             assert np.abs(got - want).max() <= tol
 
 
+@pytest.mark.parametrize("ext", [True, "periodic"])
+def test_insert_knot_of_a_derivative_matches_scipy(backend, ext):
+    """``s.derivative(nu).insert_knot(x)`` refines the derivative spline, as scipy's (whose
+    derivative is a plain BSpline): same knots, coefficients and curve."""
+    spl = periodic_spline(3, m=14, exact32=False)
+    s = BSpline(spl.t, spl.c, 3, ext, backend=backend)
+    sp = SciBSpline(spl.t, spl.c, 3, extrapolate=ext)
+    x = np.linspace(-2, 9, size(301))
+    for nu, xv, m in [(1, 0.05, 1), (1, 3.1, 2), (2, float(spl.t[6]), 1), (2, 6.45, 1)]:
+        r = s.derivative(nu).insert_knot(xv, m)
+        rs = sp.derivative(nu).insert_knot(xv, m)
+        np.testing.assert_allclose(r.t, rs.t, rtol=0, atol=1e-14)
+        assert r.k == rs.k == 3 - nu and r.extrapolate == ext
+        np.testing.assert_allclose(r.c, rs.c[: r.c.shape[0]], rtol=0, atol=1e-13)
+        np.testing.assert_allclose(r(x), rs(x), rtol=0, atol=1e-13)
+        np.testing.assert_allclose(r(x), sp(x, nu), rtol=0, atol=1e-13)
+
+
 def test_insert_knot_periodic_matches_scipy(backend):
     spl = periodic_spline(3, m=14, exact32=False)  # periodic coefficients: c[-3:] == c[:3]
     assert np.array_equal(spl.c[-3:], spl.c[:3])
@@ -406,8 +442,11 @@ def test_insert_knot_rejects():
         s.insert_knot(np.nan)
     with pytest.raises(ValueError, match=r"x must be a scalar"):
         s.insert_knot([0.2, 0.3])
-    with pytest.raises(ValueError, match=r"insert_knot of a derivative"):
-        s.derivative().insert_knot(0.2)
+    # a derivative whose knots are no valid knot vector (an interior knot of multiplicity k+1
+    # in the spline, k+2 in its derivative): there is no spline to refine
+    tm = [0, 0, 0, 0, 0.5, 0.5, 0.5, 0.5, 1, 1, 1, 1]
+    with pytest.raises(ValueError, match=r"insert_knot of this derivative: .*multiplicity"):
+        BSpline(tm, np.arange(8.0), 3).derivative().insert_knot(0.2)
     # periodic: FITPACK's condition on the interior knots
     tp = np.arange(-3.0, 8.0)  # k = 3, n = 7: 3 interior knots in the base interval [0, 4]
     sp = BSpline(tp, np.zeros(7), 3, "periodic")
@@ -419,13 +458,47 @@ def test_insert_knot_rejects():
             SciBSpline(tp, np.zeros(7), 3, extrapolate="periodic").insert_knot(2.5)
 
 
+def test_periodic_repr_quotes_the_rule():
+    """repr shows extrapolate='periodic' as PiecewiseBezier's does (a Python literal)."""
+    spl = periodic_spline(3)
+    assert "extrapolate='periodic'" in repr(BSpline(spl.t, spl.c, 3, "periodic"))
+    assert "extrapolate=False" in repr(BSpline(spl.t, spl.c, 3, False))
+
+
 def test_integrate_and_periodic_reject():
     s = BSpline([0, 0, 1, 1], [1.0, 2.0], 1)
     with pytest.raises(ValueError, match=r"a must be finite"):
         s.integrate(np.inf, 1)
     with pytest.raises(ValueError, match=r"b must be a scalar, got shape \(2,\)"):
         s.integrate(0, [1, 2])
-    with pytest.raises(TypeError, match=r"extrapolate must be True or False \(or 'periodic'\)"):
+    with pytest.raises(ValueError, match=r"extrapolate must be True, False or 'periodic', got "):
         s.integrate(0, 1, "wrap")
-    with pytest.raises(TypeError, match=r"extrapolate must be True or False \(or 'periodic'\)"):
+    with pytest.raises(ValueError, match=r"extrapolate must be True, False or 'periodic', got "):
         BSpline([0, 0, 1, 1], [1.0, 2.0], 1, extrapolate="Periodic")
+
+
+@pytest.mark.parametrize("bad, exc", [("wrap", ValueError), ("Periodic", ValueError),
+                                      (None, TypeError), (1, TypeError), ("", ValueError)])
+def test_extrapolate_rule_errors_agree(bad, exc):
+    """One rule for a bad ``extrapolate=`` across the B-spline API and PiecewiseBezier: a
+    wrong string is a ValueError, anything else not a bool a TypeError, with one message."""
+    from clinterp import PiecewiseBezier
+    from clinterp.interpolate import design_matrix
+
+    t, c = [0, 0, 1, 1], [1.0, 2.0]
+    s = BSpline(t, c, 1)
+    calls = [
+        lambda: BSpline(t, c, 1, extrapolate=bad),
+        lambda: ref.bspline_evaluate(t, c, 1, [0.5], extrapolate=bad),
+        lambda: design_matrix([0.5], t, 1, bad),
+        lambda: PiecewiseBezier([[1.0], [2.0]], [0, 1], extrapolate=bad),
+    ]
+    if bad is not None:  # None means the object's own rule on calls
+        calls += [lambda: s([0.5], extrapolate=bad), lambda: s.integrate(0, 1, bad)]
+    msgs = set()
+    pattern = r"^extrapolate must be True, False or 'periodic', got "
+    for call in calls:
+        with pytest.raises(exc, match=pattern) as ei:
+            call()
+        msgs.add(str(ei.value))
+    assert len(msgs) == 1, msgs

@@ -263,6 +263,26 @@ def test_equal_weights_give_the_non_rational_curve(backend, dtype, k, extra, wva
                                atol=tol)
 
 
+@pytest.mark.parametrize("scale", [2.0**-200, 1e-50, 1e40, 1e300])
+@pytest.mark.parametrize("nu", [0, 1])
+def test_weights_beyond_float32_range(backend, dtype, scale, nu):
+    """A common factor of the weights does not change the curve; weights float32 cannot hold
+    (1e-50, 1e40) still give the quarter circle in float32 (the kernel sees the weights scaled
+    by a power of two, which float64 applies exactly: the same bits as with ``w`` itself)."""
+    t, c, w = QUARTER
+    x = np.linspace(0, 1, 33).astype(dtype)
+    w = np.asarray(w)
+    with np.errstate(all="raise"):
+        got = BSpline(t, np.asarray(c, dtype=dtype), 2, w=w * scale, backend=backend)(x, nu)
+    ref_ = BSpline(t, np.asarray(c, dtype=dtype), 2, w=w, backend=backend)(x, nu)
+    assert got.dtype == np.dtype(dtype)
+    if dtype == np.float64 and scale == 2.0**-200:
+        np.testing.assert_array_equal(got, ref_)
+    want = ref.bspline_evaluate(t, np.asarray(c, dtype=np.float64), 2, x.astype(np.float64),
+                                nu, w=w)
+    check_rational(got, want, rational_bound(t, c, 2, w, x, nu, dtype), dtype)
+
+
 # --------------------------------------------------------------------- kernel paths, chunks
 
 

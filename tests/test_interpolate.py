@@ -214,6 +214,24 @@ def test_design_matrix_empty_and_shapes(backend, dtype):
     assert a.shape == (1, t.size - 4) and a.dtype == np.float64
 
 
+@pytest.mark.parametrize("ext", [False, True, "periodic"])
+def test_design_matrix_scalar_x_is_one_row(backend, dtype, ext):
+    """A scalar (0-d) x gives one row, as scipy's design_matrix (which makes x at least 1-D)."""
+    t = _knots("repeated", 3)
+    for xv in (0.3, float(t[5]), 1.0, 1.7):
+        if ext is False and xv > 1.0:
+            continue
+        a = design_matrix(dtype(xv), t, 3, ext, backend=backend)
+        b = SciBSpline.design_matrix(np.float64(dtype(xv)), t, 3, ext)
+        assert a.shape == b.shape == (1, t.size - 4) and a.dtype == np.dtype(dtype)
+        np.testing.assert_array_equal(a.indices, b.indices)
+        np.testing.assert_array_equal(a.indptr, b.indptr)
+        tol = 1e-15 if dtype == np.float64 else 1e-5
+        np.testing.assert_allclose(a.data, b.data, rtol=0, atol=tol * np.abs(b.data).max())
+    a = design_matrix(0.5, t, 3, backend=backend)  # a Python float
+    assert a.shape == (1, t.size - 4) and a.dtype == np.float64
+
+
 @pytest.mark.parametrize(
     "args, exc, match",
     [
@@ -222,7 +240,7 @@ def test_design_matrix_empty_and_shapes(backend, dtype):
         (([0.5], [0, 0, 1, 1], 26), ValueError, r"k must be in \[0, 25\]"),
         (([0.5], [0, 1, 0.5, 1], 1), ValueError, "non-decreasing"),
         (([0.5], [0, 0, 1], 1), ValueError, "at least 2k\\+2"),
-        (([[0.5]], [0, 0, 1, 1], 1), ValueError, r"x must have 1 dimension.*\(1, 1\)"),
+        (([[0.5]], [0, 0, 1, 1], 1), ValueError, r"x must have 0 or 1 dimension.*\(1, 1\)"),
         (([np.nan], [0, 0, 1, 1], 1), ValueError, "x must be finite"),
         (([0.5], [0, 0, np.inf, np.inf], 1), ValueError, "t must be finite"),
         ((["a"], [0, 0, 1, 1], 1), TypeError, "x must hold real numbers"),

@@ -36,6 +36,7 @@ __all__ = [
     "de_boor_farin",
     "farin_to_standard_knots",
     "find_interval",
+    "homogeneous_rows",
     "periodic_points",
     "rational_quotient_rule",
     "standard_to_farin_knots",
@@ -275,12 +276,19 @@ def bspline_derivative_coefficients(
 
 
 def check_extrapolate(extrapolate: Any) -> bool | str:
-    """Validate ``extrapolate=``: True, False or ``"periodic"`` (returned as bool or the string)."""
-    if isinstance(extrapolate, str) and extrapolate == "periodic":
-        return "periodic"
+    """Validate ``extrapolate=``: True, False or ``"periodic"`` (returned as bool or the string).
+
+    Another string raises ValueError, anything else that is not a bool TypeError (the rule
+    and message of every ``extrapolate=`` in clinterp: BSpline, design_matrix,
+    PiecewiseBezier).
+    """
+    if isinstance(extrapolate, str):
+        if extrapolate == "periodic":
+            return "periodic"
+        raise ValueError(f"extrapolate must be True, False or 'periodic', got {extrapolate!r}")
     if not isinstance(extrapolate, (bool, np.bool_)):
         raise TypeError(
-            "extrapolate must be True or False (or 'periodic'), got "
+            "extrapolate must be True, False or 'periodic', got "
             f"{extrapolate!r} ({type(extrapolate).__name__})"
         )
     return bool(extrapolate)
@@ -296,6 +304,32 @@ def check_weights(w: ArrayLike, n: int) -> np.ndarray:
         j = int(np.argmax(~(w > 0)))
         raise ValueError(f"weights w must be > 0, got w[{j}]={w[j]}")
     return w
+
+
+def homogeneous_rows(c: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """The rows ``(w_j c_j, w_j)`` of a rational spline's evaluation, ``c`` of shape (n, d).
+
+    The weights are first scaled by the power of two ``2**-e`` that centres their binary
+    exponents on 0 (``e`` the mean of the exponents of ``min w`` and ``max w``): a common
+    factor of the weights does not change the curve or its derivatives, the scaling is exact
+    in float64 (so the float64 results keep their bits wherever nothing under- or overflows),
+    and weights beyond the float32 range (all near 1e-50, or 1e40) then fit float32.
+
+    Parameters
+    ----------
+    c : ndarray, shape (n, d)
+        Coefficients, float64.
+    w : ndarray, shape (n,)
+        Validated weights (float64, ``> 0``).
+
+    Returns
+    -------
+    ndarray, shape (n, d + 1)
+        float64.
+    """
+    e = (int(np.frexp(w.max())[1]) + int(np.frexp(w.min())[1])) // 2
+    ws = np.ldexp(w, -e)
+    return np.concatenate([c * ws[:, None], ws[:, None]], axis=1)
 
 
 def periodic_points(t: np.ndarray, k: int, x: np.ndarray) -> np.ndarray:
@@ -417,7 +451,7 @@ def bspline_evaluate(
         td, cd, kd = bspline_derivative_coefficients(t, c2, k, nu)
         out = _de_boor(td, cd, kd, flat)
     else:
-        ch = np.concatenate([c2 * w[:, None], w[:, None]], axis=1)
+        ch = homogeneous_rows(c2, w)
         hs = []
         for j in range(nu + 1):
             td, cd, kd = bspline_derivative_coefficients(t, ch, k, j)

@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .._validate import as_real_array, check_finite, check_int, check_knots
-from .bspline import MAX_DEGREE
+from .bspline import MAX_DEGREE, check_extrapolate
 
 __all__ = ["design_matrix_reference", "design_rows", "scipy_interval"]
 
@@ -40,7 +40,8 @@ def _check_design(
 ) -> tuple[np.ndarray, np.ndarray, int, bool | str]:
     """Validate the arguments of a design matrix (shared by both backends).
 
-    Returns ``x`` (1-D; float32 stays float32, anything else becomes float64), ``t`` (float64),
+    Returns ``x`` (1-D: a scalar becomes one point, as scipy's ``design_matrix`` makes ``x`` at
+    least 1-D; float32 stays float32, anything else becomes float64), ``t`` (float64),
     ``k`` and ``extrapolate`` (True, False or ``"periodic"``). With ``extrapolate=False`` a point
     outside the base interval ``[t[k], t[n]]`` raises ValueError (as scipy does), compared in
     float64.
@@ -48,25 +49,13 @@ def _check_design(
     k = check_int(k, "k", 0, MAX_DEGREE)
     t = check_knots(t, k)
     # finiteness from min and max (they propagate NaN; needed below anyway): one pass less
-    x = as_real_array(x, "x", ndim=1, finite=False)
+    x = as_real_array(x, "x", ndim=(0, 1), finite=False).reshape(-1)
     lo = hi = 0.0
     if x.size:
         lo, hi = float(x.min()), float(x.max())
         if not (np.isfinite(lo) and np.isfinite(hi)):
             check_finite(x, "x")
-    if isinstance(extrapolate, str):
-        if extrapolate != "periodic":
-            raise ValueError(
-                f"extrapolate must be True, False or 'periodic', got {extrapolate!r}"
-            )
-        ext: bool | str = "periodic"
-    elif isinstance(extrapolate, (bool, np.bool_)):
-        ext = bool(extrapolate)
-    else:
-        raise TypeError(
-            f"extrapolate must be True, False or 'periodic', got {extrapolate!r} "
-            f"({type(extrapolate).__name__})"
-        )
+    ext = check_extrapolate(extrapolate)
     n = t.size - k - 1
     if ext is False and x.size:
         if lo < t[k] or hi > t[n]:
@@ -164,8 +153,8 @@ def design_matrix_reference(
 
     Parameters
     ----------
-    x : array_like, shape (m,)
-        Points, finite.
+    x : array_like, shape (m,) or scalar
+        Points, finite (a scalar is one point: one row).
     t : array_like, shape (n + k + 1,)
         Knots (validated with ``check_knots``).
     k : int
