@@ -588,6 +588,23 @@ def grid_evaluate_cl(
                  stats)
 
 
+def _coordinate_tuple(x: Any, ndim: int) -> Any:
+    """scipy's tuple form of the points: a tuple of ``ndim`` coordinate arrays (a meshgrid,
+    or anything that broadcasts) becomes ``stack(broadcast_arrays(*x), axis=-1)``; any other
+    ``x`` is returned as it is."""
+    if not (isinstance(x, tuple) and len(x) == ndim):
+        return x
+    parts = [np.asarray(p) for p in x]
+    try:
+        same = np.broadcast_arrays(*parts)
+    except ValueError:
+        raise ValueError(
+            f"x: a tuple of {ndim} coordinate arrays must broadcast to one shape (scipy's "
+            f"(X, Y, ...) form), got shapes {[p.shape for p in parts]}"
+        ) from None
+    return np.stack(same, axis=-1)
+
+
 def _resolve_outside(outside: str | None, fill_value: Any) -> tuple[str, float | None]:
     """The rule from ``outside=`` and ``fill_value=`` as given: neither -> "raise"; a fill value
     alone -> "fill"; otherwise :func:`clinterp.reference.linear.check_grid_outside`."""
@@ -602,9 +619,12 @@ class GridInterpolator:
     Parameters
     ----------
     axes : sequence of N array_like
-        Strictly increasing node coordinates per dimension, any lengths >= 2 (>= 4 for
+        Strictly increasing (or strictly decreasing: reversed with the values, as scipy does,
+        and :attr:`grid` is ascending) node coordinates per dimension, any lengths >= 2 (>= 4 for
         ``method="cubic"``, as scipy requires; N = 1..4 for the opencl backend, any N for
-        numpy).
+        numpy). Deliberate differences from scipy: an axis of a single node (scipy takes it
+        for "linear" and "nearest") is refused, and so are NaN or infinite points (ValueError,
+        as everywhere in clinterp; scipy gives NaN there).
     values : array_like, shape (len(axes[0]), ..., len(axes[N-1]), *value_shape)
         Node values (any trailing value shape).
     method : {"linear", "nearest", "cubic"}
@@ -656,7 +676,7 @@ class GridInterpolator:
         # float64 axes (validated), values in their own dtype; per-dtype copies made on demand
         dt = real_dtype(values=values)
         ax64, _ = check_grid(axes, values, np.float64)
-        ax, vals = check_grid(ax64, values, dt)
+        ax, vals = check_grid(axes, values, dt)  # decreasing axes reversed, with the values
         if self.backend == "opencl" and not 1 <= len(ax) <= 4:
             raise ValueError(
                 f"the opencl backend supports grids of 1 to 4 dimensions, got {len(ax)}"
@@ -724,8 +744,13 @@ class GridInterpolator:
 
         Parameters
         ----------
-        x : array_like, shape (..., N)
-            Points (a single point of shape (N,) is accepted).
+        x : array_like, shape (..., N), or tuple of N array_like
+            Points (a single point of shape (N,) is accepted: the result has shape
+            ``value_shape``, where scipy gives ``(1, *value_shape)``). As in scipy, a tuple of
+            N coordinate arrays ``(X, Y, ...)`` that broadcast together (a meshgrid, say) is
+            the points ``stack(broadcast_arrays(X, Y, ...), axis=-1)``: the result has their
+            broadcast shape (a tuple of N points is read this way too; pass an array for
+            points).
         method : {"linear", "nearest", "cubic"}, optional
             Overrides the constructor's method (as scipy's ``__call__(xi, method=)``).
         outside : {"raise", "extrapolate", "clamp", "nan", "fill"}, optional
@@ -777,6 +802,7 @@ class GridInterpolator:
         few ulps of ``max|c|`` (tested against scipy to 1e-12 relative).
         """
         meth = check_method(method if method is not None else self.method)
+        x = _coordinate_tuple(x, self.ndim)
         if outside is None and fill_value is None:
             rule, fill = self.outside, self.fill_value
         else:

@@ -247,27 +247,16 @@ def _bernstein_cl(
         empty = np.empty(shape, dtype=dtype)
         return (empty, np.empty((*shape, ndim), dtype=dtype)) if jac else empty
     box = displacement_box(lo, hi, dtype) if disp else np.concatenate([lo, hi]).astype(dtype)
-    if w is not None:
-        # homogeneous coefficients [w c, w], formed in float64 and rounded once
-        hf = homogeneous_coefficients(c, w, ndim).reshape(-1, nv + 1)
-        cf = hf[:, :nv]
-    else:
-        cf = c.astype(dtype, copy=False).reshape(-1, nv)
+    table = _coefficient_table(c, w, ndim, nv, dtype)
     parts = []
     jparts = []
     # the Jacobian kernel does about twice the multiply-adds per coefficient and component
-    groups = [(0, nv)] if disp else _value_groups(nv, cf.shape[0] * (2 if jac else 1),
+    groups = [(0, nv)] if disp else _value_groups(nv, table.shape[0] * (2 if jac else 1),
                                                   reserve=int(rational))
     for g, (v0, v1) in enumerate(groups):
         defines = {"KIND": 0, "NDIM": ndim, "NV": v1 - v0, "DISP": int(disp), "JAC": int(jac),
                    "LANES": lanes}
-        if rational:
-            # one more component, the weight W; the kernel writes v1 - v0 quotients
-            defines["NV"] = v1 - v0 + 1
-            defines["RATIONAL"] = 1
-            coef = np.concatenate([hf[:, v0:v1], hf[:, nv:]], axis=1).astype(dtype)
-        else:
-            coef = np.ascontiguousarray(cf[:, v0:v1])
+        coef = _group_coefficients(table, v0, v1, nv, rational, dtype, defines)
         for a, d in enumerate(degrees):
             defines[f"D{a}"] = d
         prog = rt.program("tensor", dtype, defines)
@@ -384,6 +373,28 @@ def _value_groups(nv: int, terms: int, reserve: int = 0) -> list[tuple[int, int]
     return [(v, min(nv, v + g)) for v in range(0, nv, g)]
 
 
+def _coefficient_table(c: np.ndarray, w: np.ndarray | None, ndim: int, nv: int,
+                       dtype: np.dtype) -> np.ndarray:
+    """The coefficients of a launch as a (terms, components) table: ``c`` in ``dtype``, or
+    with weights the homogeneous ``[w c, w]`` (float64, rounded once per value group by
+    :func:`_group_coefficients`)."""
+    if w is not None:
+        return homogeneous_coefficients(c, w, ndim).reshape(-1, nv + 1)
+    return c.astype(dtype, copy=False).reshape(-1, nv)
+
+
+def _group_coefficients(table: np.ndarray, v0: int, v1: int, nv: int, rational: bool,
+                        dtype: np.dtype, defines: dict) -> np.ndarray:
+    """Components ``v0:v1`` of :func:`_coefficient_table`, contiguous in ``dtype``; a
+    rational build takes one more component, the weight ``W`` (``NV`` one larger and
+    ``RATIONAL`` set in ``defines``: the kernel writes ``v1 - v0`` quotients)."""
+    if not rational:
+        return np.ascontiguousarray(table[:, v0:v1])
+    defines["NV"] = v1 - v0 + 1
+    defines["RATIONAL"] = 1
+    return np.concatenate([table[:, v0:v1], table[:, nv:]], axis=1).astype(dtype)
+
+
 def _merge_stats(stats: dict | None, part: dict) -> None:
     """Accumulate one launch's stats (kernel time, chunks) into the caller's dict."""
     if stats is None:
@@ -487,23 +498,14 @@ def _bspline_cl(
         if lo_parts.any():
             pairs = True
             knot_tables = [np.concatenate([sp[0] for sp in split]), lo_parts]
-    if w is not None:
-        hf = homogeneous_coefficients(c, w, ndim).reshape(-1, nv + 1)
-        cf = hf[:, :nv]
-    else:
-        cf = c.astype(dtype, copy=False).reshape(-1, nv)
+    table = _coefficient_table(c, w, ndim, nv, dtype)
     parts, jparts = [], []
     terms = int(np.prod([k + 1 for k in ks])) * (2 if jac else 1)
     for v0, v1 in _value_groups(nv, terms, reserve=int(rational)):
         part_stats: dict = {}
         defines = {"KIND": 1, "NDIM": ndim, "NV": v1 - v0, "JAC": int(jac),
                    "TBS_PAIRS": int(pairs), **degrees}
-        if rational:
-            defines["NV"] = v1 - v0 + 1
-            defines["RATIONAL"] = 1
-            coef = np.concatenate([hf[:, v0:v1], hf[:, nv:]], axis=1).astype(dtype)
-        else:
-            coef = np.ascontiguousarray(cf[:, v0:v1])
+        coef = _group_coefficients(table, v0, v1, nv, rational, dtype, defines)
         prog = rt.program("tensor", dtype, defines)
         outputs: list[tuple[tuple[int, ...], Any]] = [((v1 - v0,), dtype)]
         if jac:

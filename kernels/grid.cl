@@ -53,6 +53,36 @@
 #define NC (1 << N)
 #define META 5 /* per axis: node offset, cell offset, length, value stride, uniform flag (= UNI bit) */
 
+/* The cell i of x on one axis (a[i] <= x < a[i+1], clipped to [0, len-2]): on a uniform axis
+ * (a0, rh0 = 1/h) the estimate floor((x - a0) / h) corrected by one comparison either side,
+ * else the BSTEPS-step binary search (grid_eval and grid_nearest; the lane kernels have their
+ * own vector copy). `uniform` is a compile-time constant where it is called, so the branch
+ * folds away. */
+inline int grid_cell(global const real_t *a, const int len, const real_t xk, const int uniform,
+                     const real_t a0, const real_t rh0)
+{
+    int i;
+    if (uniform) {
+        real_t s = (xk - a0) * rh0;
+        s = s < REAL(0) ? REAL(0) : s;
+        s = s > (real_t)(len - 2) ? (real_t)(len - 2) : s;
+        i = (int)s;
+        i -= (i > 0 && xk < a[i]) ? 1 : 0;
+        i += (i < len - 2 && xk >= a[i + 1]) ? 1 : 0;
+    } else {
+        int b = 0;
+        int m = len - 1; /* the cell is in [b, b + m) */
+#pragma unroll
+        for (int step = 0; step < BSTEPS; ++step) {
+            const int h = m >> 1;
+            b = (h > 0 && a[b + h] <= xk) ? b + h : b;
+            m -= h;
+        }
+        i = b;
+    }
+    return i;
+}
+
 kernel void grid_eval(const int n,
                       global const real_t *restrict x,      /* (n, N) points */
                       global real_t *restrict out,          /* (n, V) values */
@@ -84,25 +114,7 @@ kernel void grid_eval(const int n,
             xk = xk > hi ? hi : xk;
         }
         outflag |= (xk < lo) | (xk > hi);
-        int i;
-        if ((UNI >> k) & 1) {
-            real_t s = (xk - unif[2 * k]) * unif[2 * k + 1];
-            s = s < REAL(0) ? REAL(0) : s;
-            s = s > (real_t)(len - 2) ? (real_t)(len - 2) : s;
-            i = (int)s;
-            i -= (i > 0 && xk < a[i]) ? 1 : 0;
-            i += (i < len - 2 && xk >= a[i + 1]) ? 1 : 0;
-        } else {
-            int b = 0;
-            int m = len - 1; /* the cell is in [b, b + m) */
-#pragma unroll
-            for (int step = 0; step < BSTEPS; ++step) {
-                const int h = m >> 1;
-                b = (h > 0 && a[b + h] <= xk) ? b + h : b;
-                m -= h;
-            }
-            i = b;
-        }
+        const int i = grid_cell(a, len, xk, (UNI >> k) & 1, unif[2 * k], unif[2 * k + 1]);
         t[k] = (xk - a[i]) * rh[coff + i];
         /* the last node exactly despite the rounded rh (every other node gets t = 0 exactly) */
         t[k] = (xk == hi) ? REAL(1) : t[k];
@@ -180,25 +192,7 @@ kernel void grid_nearest(const int n,
             xk = xk > hi ? hi : xk;
         }
         outflag |= (xk < lo) | (xk > hi);
-        int i;
-        if ((UNI >> k) & 1) {
-            real_t s = (xk - unif[2 * k]) * unif[2 * k + 1];
-            s = s < REAL(0) ? REAL(0) : s;
-            s = s > (real_t)(len - 2) ? (real_t)(len - 2) : s;
-            i = (int)s;
-            i -= (i > 0 && xk < a[i]) ? 1 : 0;
-            i += (i < len - 2 && xk >= a[i + 1]) ? 1 : 0;
-        } else {
-            int b = 0;
-            int m = len - 1;
-#pragma unroll
-            for (int step = 0; step < BSTEPS; ++step) {
-                const int h = m >> 1;
-                b = (h > 0 && a[b + h] <= xk) ? b + h : b;
-                m -= h;
-            }
-            i = b;
-        }
+        int i = grid_cell(a, len, xk, (UNI >> k) & 1, unif[2 * k], unif[2 * k + 1]);
         const tie_t ai = (tie_t)a[i];
         const tie_t y = ((tie_t)xk - ai) / ((tie_t)a[i + 1] - ai);
         i += (y <= (tie_t)0.5) ? 0 : 1;

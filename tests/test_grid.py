@@ -449,8 +449,11 @@ def test_bad_grids() -> None:
     with pytest.raises(ValueError, match=r"axes\[1\] must be strictly increasing: "
                                          r"axes\[1\]\[2\]=1.0 >= axes\[1\]\[3\]=1.0"):
         GridInterpolator([np.arange(3.0), np.array([0.0, 0.5, 1.0, 1.0])], v)
-    with pytest.raises(ValueError, match=r"axes\[0\] must be strictly increasing"):
-        GridInterpolator([np.array([2.0, 1.0, 0.0]), np.arange(4.0)], v)
+    with pytest.raises(ValueError, match=r"axes\[0\] must be strictly increasing: "
+                                         r"axes\[0\]\[1\]=2.0 >= axes\[0\]\[2\]=1.0"):
+        GridInterpolator([np.array([0.0, 2.0, 1.0]), np.arange(4.0)], v)  # not monotonic
+    with pytest.raises(ValueError, match=r"axes\[0\] must be strictly monotonic"):
+        GridInterpolator([np.array([2.0, 0.0, 1.0]), np.arange(4.0)], v)
     with pytest.raises(ValueError, match=r"axes\[0\] must have at least 2 nodes, got 1"):
         GridInterpolator([np.array([0.0])], np.zeros(1))
     with pytest.raises(ValueError, match=r"values must have shape \(3, 5\) \+ value_shape"

@@ -566,3 +566,80 @@ def test_twins_validate_like_references() -> None:
         grid_evaluate(axes, np.zeros(4), [[1.0]], "cubicc")
     with pytest.raises(ValueError, match="outside must be one of"):
         grid_interpolate_cl(axes, np.zeros(4), [[1.0]], outside="fill")
+
+
+# ------------------------------------------------------------------ audit (issue 13)
+
+
+@pytest.mark.parametrize("method", ["linear", "nearest", "cubic"])
+def test_descending_axes_like_scipy(backend: str, dtype: type, method: str) -> None:
+    """scipy accepts strictly decreasing axes (it reverses them and the values): so do
+    GridInterpolator and the functions. The results are bitwise those on the reversed
+    (ascending) grid, ``.grid`` is ascending, and they match scipy on the descending grid
+    (nearest bitwise, ties included; linear and cubic to the module's bounds)."""
+    rng = np.random.default_rng(21)
+    axes = make_axes(3, rng, lens=(6, 5, 4))
+    values = rng.normal(size=(6, 5, 4, 2)).astype(dtype)
+    x = make_points(axes, size(200), rng, dtype, pad=0.0)
+    desc = [axes[0][::-1], axes[1], axes[2][::-1]]
+    vdesc = values[::-1, :, ::-1]
+    f = GridInterpolator(desc, vdesc, method, backend=backend)
+    asc = GridInterpolator(axes, values, method, backend=backend)
+    got = f(x)
+    assert np.array_equal(got, asc(x))
+    assert all(np.array_equal(g, a)
+               for g, a in zip(f.grid, axes, strict=True))
+    fn = grid_evaluate if backend == "numpy" else grid_evaluate_cl
+    assert np.array_equal(fn(desc, vdesc, x, method), got)
+    *_, ax64, v64, x64 = rounded(desc, vdesc, x, dtype)
+    oracle = scipy_oracle(ax64, v64, x64, method, "raise")
+    if method == "nearest":
+        assert np.array_equal(got, oracle.astype(dtype))
+    elif method == "cubic":
+        asc64 = [a.astype(dtype).astype(np.float64) for a in axes]
+        cmax = float(np.abs(grid_cubic_spline(asc64, values.astype(np.float64))[1]).max())
+        check_cubic(got, oracle, dtype, cmax, 3)
+    else:
+        tol = GROWTH["grid_linear"](ndim=3) * EPS[np.dtype(dtype)] * float(np.abs(v64).max())
+        np.testing.assert_allclose(got, oracle, rtol=0, atol=max(tol, 1e-15))
+    # a reversed axis with a tie is still refused, naming the axis and the pair
+    with pytest.raises(ValueError, match=r"axes\[0\] must be strictly monotonic .*"
+                                         r"axes\[0\]\[1\]=1.0 <= axes\[0\]\[2\]=1.0"):
+        GridInterpolator([np.array([2.0, 1.0, 1.0]), np.arange(4.0)], np.zeros((3, 4)))
+    with pytest.raises(ValueError, match=r"axes\[0\] is not strictly decreasing in float32: "
+                                         r"axes\[0\]\[1\] and axes\[0\]\[2\] round"):
+        GridInterpolator([np.array([2.0, 1.0 + 1e-12, 1.0, 0.0])], np.zeros(4, np.float32))
+
+
+@pytest.mark.parametrize("method", ["linear", "nearest", "cubic"])
+def test_tuple_of_coordinate_arrays_like_scipy(backend: str, method: str) -> None:
+    """scipy's ``interp((X, Y))``: a tuple of N coordinate arrays (broadcast together, e.g. a
+    meshgrid) is the points ``stack(..., axis=-1)``, result of their broadcast shape. Before,
+    the tuple was read as an array of points: an error, or (when the last axis of X happened
+    to have length N) silently other points."""
+    rng = np.random.default_rng(23)
+    axes = make_axes(2, rng, lens=(6, 5))
+    values = rng.normal(size=(6, 5, 3))
+    f = GridInterpolator(axes, values, method, backend=backend)
+    kw = {"solver": spsolve} if method == "cubic" else {}
+    sp = RegularGridInterpolator(axes, values, method=method, **kw)
+    for shape in ((4, 7), (6, 2), (2,)):  # (6, 2): last axis N = 2, the silent case
+        X, Y = np.meshgrid(np.linspace(axes[0][0], axes[0][-1], shape[0]),
+                           np.linspace(axes[1][0], axes[1][-1], shape[-1]), indexing="ij")
+        X, Y = X[..., :shape[-1]], Y[..., :shape[-1]]
+        if len(shape) == 1:
+            X, Y = X[0], Y[0]
+        got = f((X, Y))
+        assert got.shape == (*X.shape, 3)
+        assert np.array_equal(got, f(np.stack([X, Y], axis=-1)))
+        np.testing.assert_allclose(got, sp((X, Y)), rtol=0, atol=1e-12 * np.abs(values).max())
+    # broadcasting: a column of x against a row of y, and a scalar against an array
+    xs, ys = np.linspace(axes[0][0], axes[0][-1], 4), np.linspace(axes[1][0], axes[1][-1], 3)
+    np.testing.assert_array_equal(f((xs[:, None], ys[None, :])),
+                                  f(np.stack(np.meshgrid(xs, ys, indexing="ij"), axis=-1)))
+    assert f((xs[1], ys)).shape == (3, 3)
+    assert f((xs[1], ys[2])).shape == (3,)  # one point, as f([x, y])
+    g = GridInterpolator([axes[0]], values[:, 0], method, backend=backend)  # 1-D: (X,)
+    np.testing.assert_array_equal(g((xs,)), g(xs[:, None]))
+    with pytest.raises(ValueError, match=r"x: a tuple of 2 coordinate arrays must broadcast"):
+        f((xs, ys))

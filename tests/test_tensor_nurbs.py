@@ -516,3 +516,114 @@ def test_dtype_follows_weights(backend):
     got = TensorBernstein(c, w=np.ones((2, 2), np.float32), backend=backend)(x)
     assert got.dtype == np.float32
     np.testing.assert_array_equal(got, np.ones((3, 3), np.float32))
+
+
+# --------------------------------------------------------------------------------------------
+# Audit (issue 13): the scale of the weights
+# --------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("cls", ["bernstein", "bspline"])
+def test_weight_scale_is_free(backend, dtype, cls):
+    """R is homogeneous of degree 0 in w, so weights of any magnitude must give the result of
+    the same weights scaled by a power of two to near 1: bitwise (the homogeneous coefficients
+    are normalised by a power of two, which commutes with every rounding). Before, weights
+    near 2**120 (float32) or 2**1020 (float64) overflowed ``w c`` to inf (NaN values, or a
+    ValueError blaming c), and tiny ones lost the homogeneous values to underflow."""
+    rng = np.random.default_rng(31)
+    c = _f32(rng.uniform(-1e3, 1e3, (3, 4, 2))).astype(dtype)
+    w = _f32(rng.uniform(0.5, 2.0, (3, 4)))
+    x = _f32(rng.uniform(-0.2, 1.2, (23, 2))).astype(dtype)
+    big = 120 if np.dtype(dtype) == np.float32 else 1020
+    t = (np.r_[0, 0, 0, 0.5, 1, 1, 1.0], np.r_[0, 0, 0, 0, 1, 1, 1, 1.0])
+
+    def make(scale):
+        ws = (w * scale).astype(dtype)
+        if cls == "bernstein":
+            return TensorBernstein(c, w=ws, backend=backend)
+        return TensorBSpline(t, np.concatenate([c, c[:1]]), (2, 3),
+                             w=np.concatenate([ws, ws[:1]]), backend=backend)
+
+    ref = make(1.0)
+    r0, j0, n0 = ref(x), ref.jacobian(x), ref(x, nu=(1, 2))
+    assert np.isfinite(r0).all() and np.isfinite(j0).all() and np.isfinite(n0).all()
+    for e in (big, -big):
+        spl = make(2.0 ** e)
+        np.testing.assert_array_equal(spl(x), r0)
+        np.testing.assert_array_equal(spl.jacobian(x), j0)
+        np.testing.assert_array_equal(spl(x, nu=(1, 2)), n0)
+
+
+def _exact_rational_derivatives(c, w, u, nu):
+    """``{m: (D^m R, D^m W)}`` for every ``m <= nu`` at ``u`` on the unit square, exactly
+    (fractions), ``R = sum w c B / sum w B``: the Taylor coefficients of ``A`` and ``W`` at
+    ``u`` (the Bernstein polynomials expanded about ``u``), then the power series
+    ``R = A / W`` from ``W R = A``, order by order."""
+    from fractions import Fraction as F
+
+    def mul(a, b):
+        out = [F(0)] * (len(a) + len(b) - 1)
+        for i, x in enumerate(a):
+            for j, y in enumerate(b):
+                out[i + j] += x * y
+        return out
+
+    def shifted(d, i, u0):  # coefficients in s of B_{d,i}(u0 + s)
+        p = [F(math.comb(d, i))]
+        for _ in range(i):
+            p = mul(p, [u0, F(1)])
+        for _ in range(d - i):
+            p = mul(p, [1 - u0, F(-1)])
+        return p
+
+    (d0, d1), (p, q) = (c.shape[0] - 1, c.shape[1] - 1), nu
+    bu = [shifted(d0, i, F(float(u[0]))) for i in range(d0 + 1)]
+    bv = [shifted(d1, j, F(float(u[1]))) for j in range(d1 + 1)]
+    A = [[F(0)] * (q + 1) for _ in range(p + 1)]
+    W = [[F(0)] * (q + 1) for _ in range(p + 1)]
+    for i in range(d0 + 1):
+        for j in range(d1 + 1):
+            wc, cc = F(float(w[i, j])), F(float(c[i, j]))
+            for a in range(min(p, d0) + 1):
+                for b in range(min(q, d1) + 1):
+                    term = bu[i][a] * bv[j][b] * wc
+                    W[a][b] += term
+                    A[a][b] += term * cc
+    R = [[F(0)] * (q + 1) for _ in range(p + 1)]
+    for a in range(p + 1):
+        for b in range(q + 1):
+            s = A[a][b]
+            for i in range(a + 1):
+                for j in range(b + 1):
+                    if i or j:
+                        s -= W[i][j] * R[a - i][b - j]
+            R[a][b] = s / W[0][0]
+    f = math.factorial
+    return {(a, b): (R[a][b] * f(a) * f(b), W[a][b] * f(a) * f(b))
+            for a in range(p + 1) for b in range(q + 1)}
+
+
+@pytest.mark.parametrize("nu", [(1, 0), (1, 1), (0, 3), (3, 4), (5, 5)])
+def test_leibniz_orders_above_the_degree_exact(backend, nu):
+    """float64 ``nu=`` of a rational Bezier patch whose weights vary by 1e6, orders up to and
+    above the degrees (2, 3), on a box that scales x, against the exact derivatives
+    (fractions, series division), within the module's Leibniz bound (:func:`_leibniz_tol`,
+    from the exact ``D^m R`` and ``D^m W``, ``m <= nu``). The derivatives of a rational
+    function do not vanish above the degree; here they reach 1e60."""
+    rng = np.random.default_rng(41)
+    c = rng.standard_normal((3, 4))
+    w = np.where(rng.uniform(size=(3, 4)) > 0.5, 1e6, 1.0)
+    u = np.array([[0.3, 0.6], [0.9, 0.1], [0.5, 0.5], [0.0, 1.0], [1.0, 0.25]])
+    lo, hi = np.array([1.0, -2.0]), np.array([3.0, 0.5])
+    ders = [_exact_rational_derivatives(c, w, p, nu) for p in u]
+    exact_r, exact_w = {}, {}
+    for m in ders[0]:
+        scale = float(np.prod((hi - lo) ** np.array(m, dtype=float)))
+        exact_r[m] = np.array([[float(d[m][0])] for d in ders]) / scale
+        exact_w[m] = np.array([float(d[m][1]) for d in ders]) / scale
+    got = TensorBernstein(c, lo, hi, w=w, backend=backend)(lo + u * (hi - lo), nu=nu)
+    g = GROWTH["tensor_bernstein"](ndim=2, dsum=5, ratio=float(
+        np.max(np.maximum(np.abs(lo), np.abs(hi)) / (hi - lo))))
+    scales = _hom_derivative_scales(None, c[..., None], w, None, nu, (lo, hi))
+    tol = _leibniz_tol(np.float64, g, scales, exact_r, exact_w, nu)
+    _assert_within(got, exact_r[nu][:, 0], tol[:, 0], f"nu={nu}")

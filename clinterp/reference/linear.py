@@ -219,7 +219,10 @@ def check_grid(
     Parameters
     ----------
     axes : sequence of N array_like
-        Strictly increasing, finite 1-D node coordinates, each of length >= 2 (N >= 1).
+        Strictly increasing or strictly decreasing, finite 1-D node coordinates, each of
+        length >= 2 (N >= 1). A decreasing axis is reversed, and the values with it, as scipy's
+        ``RegularGridInterpolator`` does: the grid is the same, the result is that of the
+        ascending one.
     values : array_like, shape (len(axes[0]), ..., len(axes[N-1]), *S)
         Finite node values.
     dtype : dtype, optional
@@ -229,7 +232,9 @@ def check_grid(
     Returns
     -------
     axes : list of ndarray
+        Ascending.
     values : ndarray
+        Reversed along the axes that were given decreasing.
     """
     if isinstance(axes, np.ndarray) and axes.ndim == 1:
         axes = [axes]
@@ -244,12 +249,22 @@ def check_grid(
     values = np.asarray(values) if not isinstance(values, np.ndarray) else values
     dt = np.dtype(dtype) if dtype is not None else real_dtype(values=values)
     out = []
+    flip = []
     for k, a in enumerate(axes):
         name = f"axes[{k}]"
         a = as_real_array(a, name, ndim=1)
         if a.size < 2:
             raise ValueError(f"{name} must have at least 2 nodes, got {a.size}")
         d = np.diff(a)
+        if a[-1] < a[0]:  # a decreasing axis: reversed with the values, as scipy does
+            if (d >= 0).any():
+                i = int(np.argmax(d >= 0))
+                raise ValueError(
+                    f"{name} must be strictly monotonic (this one decreases): {name}[{i}]="
+                    f"{a[i]} <= {name}[{i + 1}]={a[i + 1]}"
+                )
+            a, d = a[::-1], -d[::-1]
+            flip.append(k)
         if (d <= 0).any():
             i = int(np.argmax(d <= 0))
             raise ValueError(
@@ -259,10 +274,12 @@ def check_grid(
         ac = a.astype(dt)
         dc = np.diff(ac)
         if (dc <= 0).any():
-            i = int(np.argmax(dc <= 0))
+            j = int(np.argmax(dc <= 0))
+            rev = bool(flip) and flip[-1] == k
+            i = a.size - 2 - j if rev else j  # the pair's place in the axis as given
             raise ValueError(
-                f"{name} is not strictly increasing in {dt}: {name}[{i}] and {name}[{i + 1}] "
-                f"round to the same value {ac[i]}"
+                f"{name} is not strictly {'de' if rev else 'in'}creasing in {dt}: {name}[{i}] "
+                f"and {name}[{i + 1}] round to the same value {ac[j]}"
             )
         out.append(ac)
     v = as_real_array(values, "values", dtype=dt)
@@ -272,6 +289,8 @@ def check_grid(
             f"values must have shape {shape} + value_shape (the axis lengths first), "
             f"got {v.shape}"
         )
+    if flip:
+        v = np.flip(v, axis=tuple(flip))
     return out, v
 
 

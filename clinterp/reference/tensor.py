@@ -741,11 +741,22 @@ def homogeneous_coefficients(c: ArrayLike, w: ArrayLike, ndim: int) -> np.ndarra
         Shape ``(K_1, ..., K_N, V + 1)``, ``V = prod(value_shape)``: the value components
         times the weight (flattened), then the weight. Evaluating it as a polynomial gives
         ``(A, W)``; the rational value is ``A / W``.
+
+    Notes
+    -----
+    The weights are first scaled by the power of two that brings the largest into ``[1, 2)``
+    (``A / W`` and all its derivatives are homogeneous of degree 0 in ``w``). A power of two
+    commutes with every rounding, so the results are bitwise those of the weights as given
+    wherever those do not overflow or underflow, and weights of any magnitude (``1e30`` in
+    float32, ``1e300`` in float64) give the values of weights near 1 instead of ``inf / inf``.
     """
     c64 = np.asarray(c, dtype=np.float64)
     grid = c64.shape[:ndim]
     nv = int(np.prod(c64.shape[ndim:], dtype=np.int64))
-    w64 = np.asarray(w, dtype=np.float64)[..., None]
+    w64 = np.asarray(w, dtype=np.float64)
+    if w64.size:
+        w64 = np.ldexp(w64, 1 - int(np.frexp(w64.max())[1]))
+    w64 = w64[..., None]
     return np.concatenate([c64.reshape(*grid, nv) * w64, w64], axis=-1)
 
 
