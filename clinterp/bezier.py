@@ -64,6 +64,26 @@ def _slot_table(d: np.ndarray, vw: int) -> np.ndarray:
     return np.ascontiguousarray(d[:, comp].transpose(1, 0, 2))  # (dim, N+1, vw)
 
 
+def _check_launch(chunk: Any, stats: Any) -> int | None:
+    """Validate the launch options of a kernel twin: ``chunk`` (int >= 1 or None) and
+    ``stats`` (dict or None); returns the chunk."""
+    if chunk is not None:
+        chunk = check_int(chunk, "chunk", 1)
+    if stats is not None and not isinstance(stats, dict):
+        raise TypeError(f"stats must be a dict or None, got {type(stats).__name__}")
+    return chunk
+
+
+def _frozen(a: np.ndarray, given: Any) -> np.ndarray:
+    """``a`` (validated from the caller's ``given``) as a read-only array of the object's own:
+    copied when it may share memory with ``given``, so the caller's array stays writable and
+    later writes to it do not reach the object."""
+    if isinstance(given, np.ndarray) and np.may_share_memory(a, given):
+        a = a.copy()
+    a.setflags(write=False)
+    return a
+
+
 def bezier_evaluate_cl(
     c: ArrayLike,
     x: ArrayLike,
@@ -107,10 +127,7 @@ def bezier_evaluate_cl(
     c = _coefficients(c)
     nu = check_int(nu, "nu", 0)
     x = as_real_array(x, "x")
-    if chunk is not None:
-        chunk = check_int(chunk, "chunk", 1)
-    if stats is not None and not isinstance(stats, dict):
-        raise TypeError(f"stats must be a dict or None, got {type(stats).__name__}")
+    chunk = _check_launch(chunk, stats)
     return _evaluate_cl(c, x, nu, device, chunk, stats)
 
 
@@ -198,10 +215,7 @@ def rational_bezier_evaluate_cl(
     w = _weights(w, c.shape[0])
     nu = check_int(nu, "nu", 0)
     x = as_real_array(x, "x")
-    if chunk is not None:
-        chunk = check_int(chunk, "chunk", 1)
-    if stats is not None and not isinstance(stats, dict):
-        raise TypeError(f"stats must be a dict or None, got {type(stats).__name__}")
+    chunk = _check_launch(chunk, stats)
     return _rational_cl(c, w, x, nu, device, chunk, stats)
 
 
@@ -282,7 +296,8 @@ class Bezier:
     follow from the generalised Leibniz rule (see
     :func:`clinterp.reference.bernstein.rational_bezier_evaluate`). :meth:`split` and
     :meth:`elevate` work in homogeneous space; :meth:`derivative` returns the rational Bezier of
-    degree ``2 N`` of ``P' = (A' W - A W') / W^2``; :meth:`antiderivative` and
+    degree ``2 N`` of ``P' = (A' W - A W') / W^2`` (order ``nu``: degree ``(nu + 1) N``, over
+    ``W^(nu + 1)``); :meth:`antiderivative` and
     :meth:`integrate` are for polynomials only (NotImplementedError for rational curves).
 
     Examples
@@ -303,12 +318,10 @@ class Bezier:
         self, c: ArrayLike, *, w: ArrayLike | None = None, backend: str = "opencl",
         device: Any = None,
     ) -> None:
-        self._c = _coefficients(c)
-        self._c.setflags(write=False)
+        self._c = _frozen(_coefficients(c), c)
         self._w: np.ndarray | None = None
         if w is not None:
-            self._w = _weights(w, self._c.shape[0])
-            self._w.setflags(write=False)
+            self._w = _frozen(_weights(w, self._c.shape[0]), w)
         self.backend = check_backend(backend)
         if device is not None and isinstance(device, bool):
             raise TypeError("device must be None, an index, a name or a pyopencl object")
@@ -434,28 +447,54 @@ class Bezier:
         Polynomial: degree ``max(N - nu, 0)``, the hodograph's control points, computed in
         float64 and rounded once to the dtype of ``c``.
 
-        Rational (``P = A / W``): ``P' = (A' W - A W') / W^2`` is a rational Bezier curve of
-        degree ``2 N`` (numerator of degree ``2 N - 1`` elevated once, weights the Bernstein
-        coefficients of ``W^2``, all > 0), applied ``nu`` times (degree ``2^nu N``). Its
-        homogeneous control points are formed exactly that way in float64. For evaluation alone
+        Rational (``P = A / W``): ``P^(m) = D_m / W^(m + 1)`` with ``D_0 = A`` and
+        ``D_{m+1} = D_m' W - (m + 1) D_m W'`` (quotient rule; the common factor ``W^m``
+        cancels), so the ``nu``-th derivative is a rational Bezier curve of degree
+        ``(nu + 1) N``: its weights are the Bernstein coefficients of ``W^(nu + 1)`` (all
+        > 0), its homogeneous points those of ``D_nu`` (degree ``(nu + 1) N - nu``, elevated
+        ``nu`` times). They are formed exactly that way in float64, after scaling the weights
+        by a power of two (exact, the curve is unchanged) so that the largest is in
+        [0.5, 1): the powers of ``W`` then neither overflow nor (unless the weights span more
+        than the dtype holds to the power ``nu + 1``) underflow. For evaluation alone
         ``curve(x, nu)`` is cheaper and more accurate (no degree growth).
+
+        Raises
+        ------
+        ValueError
+            For a rational curve whose derivative's weights (``W^(nu + 1)``) or control points
+            do not fit the dtype of ``c`` (weights spanning about ``1e38^(1/(nu+1))`` in
+            float32).
         """
         nu = check_int(nu, "nu", 0)
         if self._w is None:
             return self._new(bezier_derivative_coefficients(self._c.astype(np.float64), nu))
         h = self._homogeneous()
-        for _ in range(nu):
-            if h.shape[0] == 1:  # a constant: its derivative is 0 (weight 1)
-                h = np.concatenate([np.zeros((1, h.shape[1] - 1)), np.ones((1, 1))], axis=1)
-                continue
-            a, wp = h[:, :-1], h[:, -1]
-            da = bezier_derivative_coefficients(h, 1)
-            num = (bernstein_product(da[:, :-1], wp[:, None])
-                   - bernstein_product(a, da[:, -1:]))  # degree 2N - 1
-            num = degree_elevate(num)  # degree 2N
-            w2 = bernstein_product(wp, wp)  # degree 2N, > 0
-            h = np.concatenate([num, w2[:, None]], axis=1)
-        return self._from_homogeneous(h)
+        if nu == 0:
+            return self._from_homogeneous(h)
+        if h.shape[0] == 1:  # a constant: its derivative is 0 (weight 1)
+            return self._new(np.zeros(self._c.shape), np.ones(1))
+        h = h * 2.0 ** -np.frexp(h[:, -1].max())[1]  # exact: max weight in [0.5, 1)
+        d, wp = h[:, :-1], h[:, -1]
+        dw = bezier_derivative_coefficients(wp[:, None], 1)
+        den = wp
+        for m in range(nu):
+            dd = bezier_derivative_coefficients(d, 1)
+            d = bernstein_product(dd, wp[:, None]) - (m + 1) * bernstein_product(d, dw)
+            d = degree_elevate(d)  # to the degree of W^(m + 2)
+            den = bernstein_product(den, wp)
+        with np.errstate(over="ignore", under="ignore", invalid="ignore", divide="ignore"):
+            c64, w64 = rational_from_homogeneous(np.concatenate([d, den[:, None]], axis=1),
+                                                 self.value_shape)
+            c_dt, w_dt = c64.astype(self._c.dtype), w64.astype(self._c.dtype)
+        if not ((w_dt > 0).all() and np.isfinite(w_dt).all() and np.isfinite(c_dt).all()):
+            raise ValueError(
+                f"derivative({nu}) of this rational curve needs weights W^{nu + 1} spanning "
+                f"{float(w64.min())!r} .. {float(w64.max())!r} (and control points up to "
+                f"{float(np.abs(c64).max())!r}), which {self._c.dtype} does not hold (w spans "
+                f"{float(self._w.min())!r} .. {float(self._w.max())!r}); evaluate curve(x, nu) "
+                "instead"
+            )
+        return Bezier(c_dt, w=w_dt, backend=self.backend, device=self.device)
 
     def antiderivative(self, nu: int = 1) -> Bezier:
         """The ``nu``-th antiderivative as a :class:`Bezier` of degree ``N + nu``, zero at 0.

@@ -20,7 +20,10 @@ polynomial's derivative in ``s`` is at most ``2 k M`` on [0, 1] (its hodograph's
 the derivative's coefficients and second-order terms. float64: the same formula with eps64
 (the tests check ``1e-12 M``). Outside ``[x_0, x_m]`` (extrapolation) multiply by
 ``(|s| + |1 - s|)**k``. Breakpoints that float32 does not hold exactly are rounded to float32
-first (interval choice and ``s`` then follow the rounded breakpoints).
+first (interval choice and ``s`` then follow the rounded breakpoints). ``extrapolate="periodic"``
+maps a point into ``[x_0, x_m]`` in float64 and rounds the mapped point to float32, one more
+rounding of the input: against BPoly at the unrounded point add ``|P'| * eps32 * |x_mapped| / 2``
+(the bound above holds at the rounded mapped point).
 """
 
 from __future__ import annotations
@@ -33,7 +36,7 @@ from numpy.typing import ArrayLike
 
 from . import engine
 from ._validate import check_backend, check_int, result_dtype
-from .bezier import MAX_KERNEL_DEGREE
+from .bezier import MAX_KERNEL_DEGREE, _check_launch, _frozen
 from .bspline import _search_table
 from .reference.piecewise import (
     _breaks_in,
@@ -100,10 +103,7 @@ def piecewise_bezier_evaluate_cl(
     nu = check_int(nu, "nu", 0)
     ext = check_extrapolate(extrapolate)
     x = _points(x)
-    if chunk is not None:
-        chunk = check_int(chunk, "chunk", 1)
-    if stats is not None and not isinstance(stats, dict):
-        raise TypeError(f"stats must be a dict or None, got {type(stats).__name__}")
+    chunk = _check_launch(chunk, stats)
     return _evaluate_cl(c, breaks, x, nu, ext, device, chunk, stats)
 
 
@@ -174,6 +174,9 @@ class PiecewiseBezier:
         shape. Finite. float32 stays float32, anything else becomes float64.
     x : array_like, shape (m + 1,)
         Breakpoints, finite, strictly increasing or strictly decreasing (stored as float64).
+        Unlike BPoly, repeated breakpoints (zero-width intervals) are rejected: BPoly accepts
+        them but divides by their zero width in ``derivative`` and returns NaN at a repeated
+        last breakpoint and beyond it.
     extrapolate : bool or "periodic"
         Rule outside ``[x_0, x_m]``: extend the first / last piece (True), NaN (False), or wrap
         with period ``x_m - x_0`` ("periodic").
@@ -210,9 +213,8 @@ class PiecewiseBezier:
         backend: str = "opencl",
         device: Any = None,
     ) -> None:
-        self._c, self._x = _check_bpoly(c, x)
-        self._c.setflags(write=False)
-        self._x.setflags(write=False)
+        cc, xx = _check_bpoly(c, x)
+        self._c, self._x = _frozen(cc, c), _frozen(xx, x)
         self.extrapolate = check_extrapolate(extrapolate)
         self.backend = check_backend(backend)
         if device is not None and isinstance(device, bool):
@@ -286,7 +288,7 @@ class PiecewiseBezier:
         """
         be = check_backend(self.backend if backend is None else backend)
         nu = check_int(nu, "nu", 0)
-        ext = self.extrapolate if extrapolate is None else check_extrapolate(extrapolate)
+        ext = check_extrapolate(self.extrapolate if extrapolate is None else extrapolate)
         pts = _points(x)
         if chunk is not None:
             chunk = check_int(chunk, "chunk", 1)
@@ -304,8 +306,11 @@ class PiecewiseBezier:
 
         Coefficients ``k (c[a+1, i] - c[a, i]) / (x_{i+1} - x_i)`` per step, computed in
         float64 and rounded once to the dtype of ``c`` (beyond the degree: zero, degree 0).
+        As BPoly, a negative ``nu`` gives ``antiderivative(-nu)``.
         """
-        nu = check_int(nu, "nu", 0)
+        nu = check_int(nu, "nu")
+        if nu < 0:
+            return self.antiderivative(-nu)
         d = bpoly_derivative_coefficients(self._c.astype(np.float64), self._x, nu)
         return self._new(d, self.extrapolate)
 
@@ -315,9 +320,12 @@ class PiecewiseBezier:
         As BPoly: a "periodic" object's antiderivative does not extrapolate (it is not
         periodic in general); the rule is False then, else unchanged. Coefficients computed in
         float64 (:func:`~clinterp.reference.piecewise.bpoly_antiderivative_coefficients`) and
-        rounded once to the dtype of ``c``.
+        rounded once to the dtype of ``c``. As BPoly, a negative ``nu`` gives
+        ``derivative(-nu)``.
         """
-        nu = check_int(nu, "nu", 0)
+        nu = check_int(nu, "nu")
+        if nu < 0:
+            return self.derivative(-nu)
         e = bpoly_antiderivative_coefficients(self._c, self._x, nu)
         ext = False if self.extrapolate == "periodic" else self.extrapolate
         return self._new(e, ext)
@@ -334,6 +342,10 @@ class PiecewiseBezier:
         extrapolate : bool or "periodic", optional
             Overrides the object's rule: True extends the end pieces, False gives NaN for a
             limit outside ``[x_0, x_m]``, "periodic" counts whole periods and wraps the rest.
+            With decreasing breakpoints the period is ``|x_m - x_0|`` (as for evaluation);
+            scipy 1.17's BPoly takes the negative ``x_m - x_0`` there and returns other
+            numbers, so this deliberately differs from it (tests/test_piecewise.py checks it
+            against BPoly on the same polynomial over increasing breakpoints).
 
         Returns
         -------
@@ -341,5 +353,5 @@ class PiecewiseBezier:
             Shape ``value_shape`` (0-d for a scalar polynomial), computed in float64 from the
             antiderivative and rounded once to the dtype of ``c``.
         """
-        ext = self.extrapolate if extrapolate is None else check_extrapolate(extrapolate)
+        ext = check_extrapolate(self.extrapolate if extrapolate is None else extrapolate)
         return np.asarray(bpoly_integrate(self._c, self._x, a, b, ext).astype(self._c.dtype))

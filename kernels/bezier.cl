@@ -189,6 +189,22 @@ static inline vec_t gather_lanes(const lanes_t xb, const int k)
         }                                                                                   \
     } while (0)
 
+/* The parameters of the block of m valid points at x + i0 (m == VW: one vector load); in a
+ * tail block the unused lanes repeat the last valid point, and only valid slots are stored, so
+ * no out-of-range address is read or written. */
+#define LOAD_BLOCK(xv, x, i0, m)                                                           \
+    do {                                                                                    \
+        if ((m) == VW) {                                                                    \
+            (xv) = GLOAD((x) + (i0));                                                       \
+        } else {                                                                            \
+            lanes_t xs_;                                                                    \
+            _Pragma("unroll") for (int l_ = 0; l_ < VW; ++l_) {                             \
+                xs_.s[l_] = (x)[(i0) + (l_ < (m) ? l_ : (m) - 1)];                          \
+            }                                                                               \
+            (xv) = xs_.v;                                                                   \
+        }                                                                                   \
+    } while (0)
+
 /* DIM <= 8: the DIM triangles advance together, level by level (the component loop innermost),
  * so the out-of-order core overlaps DIM independent dependency chains instead of waiting on one
  * chain of N dependent levels (A/B, float32, 1e6 points: degree 15 ~59 -> ~127, degree 30
@@ -211,20 +227,8 @@ kernel void bezier_eval(const int n,
         return;
     }
     const int m = (i0 + VW <= n) ? VW : (int)(n - i0); /* valid points in this block */
-
-    /* the block's parameters; in a tail block the unused lanes repeat the last valid point,
-     * and only valid slots are stored, so no out-of-range address is read or written */
     vec_t xv;
-    if (m == VW) {
-        xv = GLOAD(x + i0);
-    } else {
-        lanes_t xs;
-#pragma unroll
-        for (int l = 0; l < VW; ++l) {
-            xs.s[l] = x[i0 + (l < m ? l : m - 1)];
-        }
-        xv = xs.v;
-    }
+    LOAD_BLOCK(xv, x, i0, m);
 #if VW > 1 && !HAVE_SWZ
     lanes_t xb;
     xb.v = xv;
@@ -331,16 +335,7 @@ kernel void bezier_rational(const int n,
     }
     const int m = (i0 + VW <= n) ? VW : (int)(n - i0); /* valid points in this block */
     vec_t xv;
-    if (m == VW) {
-        xv = GLOAD(x + i0);
-    } else {
-        lanes_t xs;
-#pragma unroll
-        for (int l = 0; l < VW; ++l) {
-            xs.s[l] = x[i0 + (l < m ? l : m - 1)];
-        }
-        xv = xs.v;
-    }
+    LOAD_BLOCK(xv, x, i0, m);
     const vec_t u = (real_t)1 - xv;
 
     /* W^(q), q = 0..NU */

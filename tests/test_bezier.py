@@ -302,6 +302,21 @@ def test_million_points(dtype: type) -> None:
     _check(got, want, dtype, 5, float(np.abs(c).max()))
 
 
+def test_caller_arrays_stay_writable(backend: str) -> None:
+    # the curve keeps read-only copies: the caller's c and w stay writable, and writing to
+    # them afterwards does not change the curve (scipy's BPoly does not freeze them either)
+    c = np.array([[0.0, 1.0], [1.0, 2.0], [3.0, 1.0]])
+    w = np.array([1.0, 2.0, 1.0])
+    poly, rat = Bezier(c, backend=backend), Bezier(c, w=w, backend=backend)
+    before = poly(0.5), rat(0.5)
+    assert c.flags.writeable and w.flags.writeable
+    c[:] = 7.0
+    w[1] = 9.0
+    np.testing.assert_array_equal(poly(0.5), before[0])
+    np.testing.assert_array_equal(rat(0.5), before[1])
+    assert not poly.c.flags.writeable and not rat.w.flags.writeable
+
+
 # -------------------------------------------------------------------------------- bad input
 
 

@@ -131,13 +131,14 @@ def test_vs_geomdl(backend: str, dtype: type, degree: int, dim: int) -> None:
 
 @pytest.mark.parametrize("nu", [0, 1, 2])
 def test_derivative_object_vs_geomdl(backend: str, dtype: type, nu: int) -> None:
-    # derivative() of a rational curve is a rational curve of degree 2^nu N (P' = (A'W - AW')/W^2)
+    # derivative() of a rational curve is a rational curve of degree (nu + 1) N
+    # (P^(nu) = D_nu / W^(nu + 1))
     rng = _rng("derobj", nu)
     c = rng.uniform(-2, 2, (4, 3)).astype(dtype)
     w = rng.uniform(0.5, 2.0, 4).astype(dtype)
     s = rng.random(25)
     der = Bezier(c, w=w, backend=backend).derivative(nu)
-    assert der.rational and der.degree == 3 * 2**nu if nu else der.degree == 3
+    assert der.rational and der.degree == 3 * (nu + 1)
     assert der.c.dtype == np.dtype(dtype) and der.w is not None and (der.w > 0).all()
     want = _geomdl(c, w, s, order=nu)[nu]
     got = der(s.astype(dtype))
@@ -150,6 +151,38 @@ def test_derivative_object_vs_geomdl(backend: str, dtype: type, nu: int) -> None
         bnd = _rational_bound(der.c.astype(np.float64), der.w.astype(np.float64), s, 0, dtype)
         np.testing.assert_allclose(got, want, rtol=0,
                                    atol=float(bnd.max()) + 64 * EPS[np.dtype(dtype)] * scale)
+
+
+@pytest.mark.parametrize("nu", [3, 5])
+def test_derivative_object_wide_weights(backend: str, dtype: type, nu: int) -> None:
+    # weights that vary by 1e6 (float32 too), and a derivative order whose curve a 2^nu N
+    # degree would put beyond the kernel (a cubic's 5th derivative: 96 > MAX_KERNEL_DEGREE);
+    # the weights of W^(nu + 1) are scaled by a power of two (exact), so they neither overflow
+    # nor underflow the dtype
+    rng = _rng("derwide", nu)
+    c = rng.uniform(-2, 2, (4, 2)).astype(dtype)
+    w = np.array([1.0, 1e6, 1e-0, 30.0], dtype=dtype)
+    s = np.linspace(0, 1, 11)
+    der = Bezier(c, w=w, backend=backend).derivative(nu)
+    assert der.degree == 3 * (nu + 1) and der.w.dtype == np.dtype(dtype)
+    assert np.isfinite(der.w).all() and (der.w > 0).all() and der.w.max() <= 1
+    want = _geomdl(c, w, s, order=nu)[nu]
+    got = der(s.astype(dtype), backend=backend)
+    scale = float(np.abs(want).max())
+    # one rounding of each control point and weight of a curve of degree 3 (nu + 1) whose
+    # weights span 1e6^(nu + 1), then its evaluation: measured 3.1e-8 (float32) and 2.4e-16
+    # (float64) relative to max|P^(nu)|, both backends
+    tol = (64 * EPS[np.dtype(dtype)] if np.dtype(dtype) == np.float32 else 1e-12) * scale
+    np.testing.assert_allclose(got, want, rtol=0, atol=tol)
+    # a weight vector scaled by 2^600 (its squares overflow float64) gives the same curve
+    if np.dtype(dtype) == np.float64:
+        huge = Bezier(c, w=w * 2.0**600, backend=backend).derivative(nu)
+        np.testing.assert_array_equal(huge.c, der.c)
+        np.testing.assert_array_equal(huge.w, der.w)
+    # weights whose powers no dtype can hold: a clear error
+    big = 1e30 if np.dtype(dtype) == np.float32 else 1e300
+    with pytest.raises(ValueError, match=r"derivative\(3\) of this rational curve needs weights"):
+        Bezier(c, w=np.array([1.0, big, 1.0, 1.0], dtype=dtype)).derivative(3)
 
 
 def test_quarter_circle(backend: str, dtype: type) -> None:

@@ -224,6 +224,21 @@ def test_derivative_antiderivative_vs_bpoly(backend: str, dtype: type, degree: i
            _scale(c, xb, 0) * 4)
 
 
+def test_negative_orders_as_bpoly() -> None:
+    # BPoly: derivative(-n) is antiderivative(n) and antiderivative(-n) is derivative(n)
+    rng = _rng("negnu")
+    xb = np.array([0.0, 0.5, 2.0, 3.0])
+    c = rng.standard_normal((4, 3, 2))
+    pp, bp = PiecewiseBezier(c, xb), BPoly(c, xb)
+    for n in (1, 2):
+        for got, want in ((pp.derivative(-n), bp.derivative(-n)),
+                          (pp.antiderivative(-n), bp.antiderivative(-n))):
+            assert got.c.shape == want.c.shape
+            np.testing.assert_allclose(got.c, want.c, rtol=0, atol=1e-13 * np.abs(want.c).max())
+    # orders beyond the degree downwards: the zero polynomial, as derivative() gives
+    np.testing.assert_array_equal(pp.antiderivative(-9).c, np.zeros((1, 3, 2)))
+
+
 @pytest.mark.parametrize("ext", EXTRAPOLATE, ids=str)
 @pytest.mark.parametrize(("a", "b"), [(-1.0, 2.5), (0.3, 0.31), (2.5, -1.0), (-7.0, 9.0),
                                       (-2.0, 3.0)])
@@ -247,6 +262,24 @@ def test_integrate_vs_bpoly(dtype: type, ext: bool | str, a: float, b: float) ->
     scalar = PiecewiseBezier(c[..., 0], xb, extrapolate=ext).integrate(a, b)
     assert scalar.shape == ()
     np.testing.assert_allclose(scalar, want[0], rtol=0, atol=tol)
+
+
+@pytest.mark.parametrize(("a", "b"), [(-3.0, 13.7), (13.7, -3.0), (0.2, 0.9), (3.5, 9.25)])
+def test_integrate_periodic_decreasing(a: float, b: float) -> None:
+    # decreasing breakpoints, "periodic": the period is |x_m - x_0|. scipy 1.17's BPoly
+    # (PPoly.integrate) takes x_m - x_0 < 0 as the period there and returns other numbers, so
+    # the oracle is BPoly on the same polynomial written over increasing breakpoints:
+    # reversed intervals, and reversed coefficients (s -> 1 - s)
+    rng = _rng("perdec", a, b)
+    xd = np.array([4.0, 2.5, 1.0, 0.0])
+    c = rng.standard_normal((4, 3, 2))
+    want = BPoly(c[::-1, ::-1], xd[::-1], extrapolate="periodic").integrate(a, b)
+    pp = PiecewiseBezier(c, xd, extrapolate="periodic")
+    tol = 1e-13 * float(np.abs(c).max()) * max(abs(b - a), 1.0)
+    np.testing.assert_allclose(pp.integrate(a, b), want, rtol=0, atol=tol)
+    # the same numbers as the increasing object itself
+    inc = PiecewiseBezier(c[::-1, ::-1], xd[::-1], extrapolate="periodic")
+    np.testing.assert_allclose(pp.integrate(a, b), inc.integrate(a, b), rtol=0, atol=tol)
 
 
 def test_integrate_exact() -> None:
@@ -317,6 +350,35 @@ def test_high_degree_numpy_only() -> None:
     # its derivative fits the kernel
     np.testing.assert_allclose(PiecewiseBezier(c, xb)(pts, 1), _scipy(c, xb, pts, 1),
                                rtol=1e-10, atol=1e-9)
+
+
+def test_caller_arrays_stay_writable(backend: str) -> None:
+    # read-only copies: the caller's c and x stay writable and later writes do not reach the
+    # object (as with BPoly, which does not freeze them either)
+    c = np.array([[0.0, 1.0], [1.0, 1.0], [1.0, 0.0]])
+    xb = np.array([0.0, 1.0, 3.0])
+    pp = PiecewiseBezier(c, xb, backend=backend)
+    before = pp([0.5, 2.0])
+    assert c.flags.writeable and xb.flags.writeable
+    c[:] = 7.0
+    xb[1] = 2.0
+    np.testing.assert_array_equal(pp([0.5, 2.0]), before)
+    assert not pp.c.flags.writeable and not pp.x.flags.writeable
+
+
+def test_extrapolate_attribute_checked_on_use(backend: str) -> None:
+    # the rule is a plain attribute (as on BPoly); a bad value set later is refused when used,
+    # not read as "true" (which would extrapolate)
+    pp = PiecewiseBezier(np.ones((2, 1)), [0.0, 1.0], backend=backend)
+    pp.extrapolate = False
+    assert np.isnan(pp(2.0)) and np.isnan(pp.integrate(0.0, 2.0))
+    pp.extrapolate = "wrap"
+    with pytest.raises(ValueError, match=r"extrapolate must be True, False or 'periodic', got "
+                       r"'wrap'"):
+        pp(2.0)
+    with pytest.raises(ValueError, match=r"got 'wrap'"):
+        pp.integrate(0.0, 2.0)
+    assert pp(2.0, extrapolate=True) == 1.0  # an explicit rule in the call still works
 
 
 # ------------------------------------------------------------------------------- bad input

@@ -11,8 +11,8 @@ decreasing breakpoints: ``breaks[i] >= x > breaks[i+1]``), so a point exactly on
 takes the interval on its right, except the last breakpoint, which belongs to the last interval.
 Outside ``[breaks[0], breaks[m]]``: ``extrapolate=True`` extends the first / last piece,
 ``False`` gives NaN, ``"periodic"`` maps ``x`` to ``breaks[0] + (x - breaks[0]) % period``
-(in float64) and then evaluates without extrapolation. NaN points give NaN; infinite points are
-rejected (ValueError).
+(in float64, then rounded to the computation dtype) and then evaluates without extrapolation.
+NaN points give NaN; infinite points are rejected (ValueError).
 """
 
 from __future__ import annotations
