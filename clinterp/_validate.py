@@ -150,12 +150,10 @@ def check_int(value: Any, name: str, lo: int | None = None, hi: int | None = Non
         else:
             raise TypeError(f"{name} must be an integer, got {value!r} ({type(value).__name__})")
     value = int(value)
-    if lo is not None and value < lo:
-        rng = f"[{lo}, {hi}]" if hi is not None else f">= {lo}"
-        raise ValueError(f"{name} must be in {rng}, got {value}")
-    if hi is not None and value > hi:
-        rng = f"[{lo}, {hi}]" if lo is not None else f"<= {hi}"
-        raise ValueError(f"{name} must be in {rng}, got {value}")
+    if (lo is not None and value < lo) or (hi is not None and value > hi):
+        rng = (f"in [{lo}, {hi}]" if lo is not None and hi is not None
+               else f">= {lo}" if lo is not None else f"<= {hi}")
+        raise ValueError(f"{name} must be {rng}, got {value}")
     return value
 
 

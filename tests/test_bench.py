@@ -343,7 +343,7 @@ def test_probe_small() -> None:
 def test_probe_rejects_bad_arguments() -> None:
     with pytest.raises(ValueError, match=r"nacc must be in \[1, 8\], got 9"):
         probe(nacc=9)
-    with pytest.raises(ValueError, match=r"items must be in >= 16, got 4"):
+    with pytest.raises(ValueError, match=r"items must be >= 16, got 4"):
         probe(items=4)
     with pytest.raises(TypeError, match=r"iters must be an integer, got 'x'"):
         probe(iters="x")

@@ -315,7 +315,7 @@ def test_degree_elevate(degree: int) -> None:
 
 
 def test_reference_errors() -> None:
-    with pytest.raises(ValueError, match=r"degree must be in >= 0, got -1"):
+    with pytest.raises(ValueError, match=r"degree must be >= 0, got -1"):
         bernstein_basis(-1, 0.5)
     with pytest.raises(TypeError, match=r"degree must be an integer, got 2.5"):
         bernstein_basis_uv(2.5, 0.5, 0.5)
@@ -331,7 +331,7 @@ def test_reference_errors() -> None:
         de_casteljau([1.0, 2.0], [0.5, np.inf])
     with pytest.raises(TypeError, match=r"x must hold real numbers, got dtype complex128"):
         bezier_evaluate([1.0, 2.0], np.array([0.5j]))
-    with pytest.raises(ValueError, match=r"nu must be in >= 0, got -1"):
+    with pytest.raises(ValueError, match=r"nu must be >= 0, got -1"):
         bezier_derivative_coefficients([1.0, 2.0], -1)
     with pytest.raises(ValueError, match=r"s must have 0 dimension\(s\), got shape \(2,\)"):
         bezier_split([1.0, 2.0], [0.1, 0.2])

@@ -345,15 +345,15 @@ def test_call_errors(backend: str) -> None:
         bz([0.1, np.nan, 0.3])
     with pytest.raises(TypeError, match=r"x must hold real numbers, got dtype complex128"):
         bz(np.array([0.5j]))
-    with pytest.raises(ValueError, match=r"nu must be in >= 0, got -1"):
+    with pytest.raises(ValueError, match=r"nu must be >= 0, got -1"):
         bz(0.5, -1)
     with pytest.raises(TypeError, match=r"nu must be an integer, got 1.5"):
         bz(0.5, 1.5)
-    with pytest.raises(ValueError, match=r"chunk must be in >= 1, got 0"):
+    with pytest.raises(ValueError, match=r"chunk must be >= 1, got 0"):
         bz(0.5, chunk=0)
     with pytest.raises(ValueError, match=r"backend must be one of .* got 'gpu'"):
         bz(0.5, backend="gpu")
-    with pytest.raises(ValueError, match=r"nu must be in >= 0, got -2"):
+    with pytest.raises(ValueError, match=r"nu must be >= 0, got -2"):
         bz.derivative(-2)
 
 

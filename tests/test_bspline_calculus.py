@@ -432,7 +432,7 @@ def test_insert_knot_rejects():
         s.insert_knot(1.5)
     with pytest.raises(ValueError, match=r"cannot insert a knot at x=-0.1"):
         s.insert_knot(-0.1)
-    with pytest.raises(ValueError, match=r"m must be in >= 1, got 0"):
+    with pytest.raises(ValueError, match=r"m must be >= 1, got 0"):
         s.insert_knot(0.3, 0)
     with pytest.raises(ValueError, match=r"multiplicity 5, above k\+1 = 4 \(it has 4 already"):
         s.insert_knot(1.0)

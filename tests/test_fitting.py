@@ -412,7 +412,7 @@ X1 = np.linspace(0, 1, 20)
         ({"y": np.r_[np.nan, np.zeros(19)]}, ValueError, r"y must be finite: 1 of 20"),
         ({"x": np.r_[np.inf, X1[1:]]}, ValueError, r"x must be finite"),
         ({"y": np.array(["a"] * 20)}, TypeError, r"y must hold real numbers"),
-        ({"degree": -1}, ValueError, r"degree must be in \[>= 0|degree must be in >= 0"),
+        ({"degree": -1}, ValueError, r"degree must be >= 0, got -1"),
         ({"degree": 2.5}, TypeError, r"degree must be an integer"),
         ({"weights": np.ones(19)}, ValueError, r"weights must have shape \(20,\)"),
         ({"weights": -np.ones(20)}, ValueError, r"weights must be non-negative"),

@@ -415,9 +415,9 @@ def test_errors(backend: str) -> None:
         pp([0.5, np.inf, 1.0])
     with pytest.raises(TypeError, match=r"x must hold real numbers, got dtype complex128"):
         pp(np.array([0.5j]))
-    with pytest.raises(ValueError, match=r"nu must be in >= 0, got -1"):
+    with pytest.raises(ValueError, match=r"nu must be >= 0, got -1"):
         pp(0.5, -1)
-    with pytest.raises(ValueError, match=r"chunk must be in >= 1, got 0"):
+    with pytest.raises(ValueError, match=r"chunk must be >= 1, got 0"):
         pp(0.5, chunk=0)
     with pytest.raises(ValueError, match=r"backend must be one of"):
         pp(0.5, backend="cuda")

@@ -133,7 +133,7 @@ def test_records_validation() -> None:
         tensor_bernstein_records(c, LO, HI, buf.view(np.int32), 20, sc, sc, sc, sc)
     with pytest.raises(ValueError, match=r"out_scales must be non-zero"):
         tensor_bernstein_records(c, LO, HI, buf, 20, sc, sc, np.zeros(3), sc)
-    with pytest.raises(ValueError, match=r"record_length must be in >= 12, got 8"):
+    with pytest.raises(ValueError, match=r"record_length must be >= 12, got 8"):
         tensor_bernstein_records(c, LO, HI, buf, 8, sc, sc, sc, sc)
     with pytest.raises(ValueError, match=r"outside must be 'extrapolate' or 'clamp' here"):
         tensor_bernstein_records_cl(c, LO, HI, buf, 20, sc, sc, sc, sc, "nan")

@@ -45,10 +45,21 @@ for name, (f, x) in cases.items():
     a, b = f(x), f(x, backend="numpy")
     np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
     print(f"{name}: opencl == numpy on {len(x)} points")
-dm = clinterp.design_matrix(x1, t, 3)  # scipy.sparse CSR from the kernel
-dm_ref = clinterp.design_matrix(x1, t, 3, backend="numpy")
-np.testing.assert_allclose(dm.toarray(), dm_ref.toarray(), rtol=1e-12, atol=1e-15)
-print("design_matrix: opencl == numpy")
+try:  # scipy is optional: design_matrix needs it for its scipy.sparse result
+    import scipy  # noqa: F401
+except ImportError:
+    try:
+        clinterp.design_matrix(x1, t, 3)
+    except ImportError as exc:
+        assert "needs scipy" in str(exc) and "clinterp[bench]" in str(exc), exc
+        print("design_matrix without scipy: a clear ImportError")
+    else:
+        raise AssertionError("design_matrix without scipy did not raise")
+else:
+    dm = clinterp.design_matrix(x1, t, 3)  # scipy.sparse CSR from the kernel
+    dm_ref = clinterp.design_matrix(x1, t, 3, backend="numpy")
+    np.testing.assert_allclose(dm.toarray(), dm_ref.toarray(), rtol=1e-12, atol=1e-15)
+    print("design_matrix: opencl == numpy")
 simplex = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]])
 np.testing.assert_allclose(clinterp.barycentric_coordinates(simplex, x3),
                            clinterp.barycentric_coordinates(simplex, x3, backend="numpy"),

@@ -17,12 +17,11 @@ NaN points give NaN; infinite points are rejected (ValueError).
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 from numpy.typing import ArrayLike
 
 from .._validate import as_real_array, check_int, result_dtype
+from .bspline import check_extrapolate  # the one rule of every extrapolate= in clinterp
 
 __all__ = [
     "bpoly_antiderivative_coefficients",
@@ -35,22 +34,6 @@ __all__ = [
 
 #: points evaluated at once (bounds the temporary memory of the gathered coefficients)
 _BLOCK = 1 << 15
-
-
-def check_extrapolate(extrapolate: Any) -> bool | str:
-    """Validate ``extrapolate``: True, False or ``"periodic"``."""
-    if isinstance(extrapolate, str):
-        if extrapolate == "periodic":
-            return "periodic"
-        raise ValueError(
-            f"extrapolate must be True, False or 'periodic', got {extrapolate!r}"
-        )
-    if not isinstance(extrapolate, (bool, np.bool_)):
-        raise TypeError(
-            "extrapolate must be True, False or 'periodic', got "
-            f"{extrapolate!r} ({type(extrapolate).__name__})"
-        )
-    return bool(extrapolate)
 
 
 def _check_bpoly(c: ArrayLike, breaks: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
