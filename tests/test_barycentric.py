@@ -327,7 +327,7 @@ def test_bad_shapes_and_values(backend: str) -> None:
         barycentric_coordinates(v, np.array([1 + 1j, 0]), backend=backend)
     with pytest.raises(ValueError, match="backend must be one of"):
         barycentric_coordinates(v, [0, 0], backend="cuda")
-    with pytest.raises(ValueError, match="chunk must be in"):
+    with pytest.raises(ValueError, match="chunk must be >= 1, got"):
         barycentric_coordinates(v, [0, 0], backend=backend, chunk=0)
 
 

@@ -577,7 +577,7 @@ M = sample(np.random.default_rng(1), 400)
          r"truth must be finite"),
         (lambda: fit_distortion(np.r_[M[:-1], [[np.inf, 0, 0]]], M), ValueError,
          r"measured must be finite"),
-        (lambda: fit_distortion(M, M, -1), ValueError, r"degree must be in"),
+        (lambda: fit_distortion(M, M, -1), ValueError, r"degree must be >= 0, got -1"),
         (lambda: fit_distortion(M, M, (2, 2)), ValueError, r"degree must be an int or 3 ints"),
         (lambda: fit_distortion(M, M, 2, basis="power"), ValueError, r"basis must be one of"),
         (lambda: fit_distortion(M, M, 2, margin=-0.1), ValueError, r"margin must be a finite"),
@@ -593,7 +593,7 @@ M = sample(np.random.default_rng(1), 400)
         (lambda: fit_distortion(M, M, 2, basis="bspline", n_knots=(1, 2)), ValueError,
          r"n_knots must be an int or 3 ints"),
         (lambda: fit_distortion(M, M, 2, basis="bspline", n_knots=-1), ValueError,
-         r"n_knots must be in"),
+         r"n_knots must be >= 0, got -1"),
     ],
 )
 def test_fit_distortion_bad_arguments(call, exc, match):

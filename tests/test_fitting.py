@@ -419,7 +419,7 @@ X1 = np.linspace(0, 1, 20)
         ({"t": 3}, ValueError, r"t \(knots\) is only used with basis='bspline'"),
         ({"basis": "bspline"}, ValueError, r"basis='bspline' needs t"),
         ({"basis": "bspline", "t": [0, 0, 0, 1, 0.5, 1, 1, 1]}, ValueError, r"non-decreasing"),
-        ({"basis": "bspline", "t": -1}, ValueError, r"number of interior knots\) must be in"),
+        ({"basis": "bspline", "t": -1}, ValueError, r"number of interior knots\) must be >= 0, got -1"),
         ({"lo": 1.0, "hi": 0.0}, ValueError, r"degenerate box on axis 0: need lo < hi"),
         ({"lo": [0.0, 1.0]}, ValueError, r"lo must be a scalar or have shape \(1,\)"),
         ({"x": np.ones(20)}, ValueError, r"degenerate box on axis 0.*same coordinate"),

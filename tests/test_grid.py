@@ -501,7 +501,7 @@ def test_bad_call_arguments(backend: str) -> None:
         f(np.array([[0.5, 0.5]] * 4 + [[np.nan, 0.5]]))
     with pytest.raises(ValueError, match="outside must be one of"):
         f(np.zeros((1, 2)), outside="zero")
-    with pytest.raises(ValueError, match="chunk must be in"):
+    with pytest.raises(ValueError, match="chunk must be >= 1, got"):
         f(np.zeros((1, 2)), chunk=0)
     with pytest.raises(TypeError, match="return_outside must be a bool"):
         f(np.zeros((1, 2)), return_outside="yes")
