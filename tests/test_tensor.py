@@ -684,7 +684,8 @@ def test_bspline_constructor_errors(args, kw, exc, match):
     [
         (np.zeros((3, 1)), {}, ValueError, r"x must have shape \(\.\.\., 2\)"),
         (np.array([[0.5, np.nan]]), {}, ValueError, r"x must be finite"),
-        (np.zeros((1, 2)), dict(extrapolate=None, chunk=-1), ValueError, r"chunk must be >= 1, got -1"),
+        (np.zeros((1, 2)), dict(extrapolate=None, chunk=-1), ValueError,
+         r"chunk must be >= 1, got -1"),
         (np.zeros((1, 2)), dict(extrapolate=2), TypeError, r"extrapolate must be a bool"),
     ],
 )
