@@ -21,7 +21,9 @@
  * The permutation is a swizzle with constant indices (XS0..XS3 below) for DIM 1..4 and VW 4, 8,
  * 16: PoCL 3.0 compiles those to single in-register permutes, whereas shuffle() becomes an
  * out-of-line call per vector. Other DIM / VW gather the lanes through a private union
- * (lanes_t). Memory access: see GLOAD / GSTORE / CLOAD (no vloadN / vstoreN calls either).
+ * (lanes_t); for VW 2 (DIM 2..4) that measured the same as swizzles (A/B, 2e6 points, degrees 5
+ * and 15, both dtypes, PoCL 3.0 on AVX2: no gain beyond noise, same bits), so VW 2 has none.
+ * Memory access: see GLOAD / GSTORE / CLOAD (no vloadN / vstoreN calls either).
  *
  * Measured (degree 5, 3-D, float32, 1e7 points, kernel time, output pages already present,
  * best of 5-9 interleaved A/B runs in one process; the shared machine moves absolute figures by

@@ -1,7 +1,7 @@
 /* B-spline evaluation by de Boor's algorithm (standard knot convention, ERRATA 4).
  *
  * Compile-time constants: K (degree >= 0), DIM (values per coefficient, >= 1), PPI (points per
- * work-item, a power of two handled in vector lanes of width PPI; 1 = scalar).
+ * work-item, 1, 2, 4, 8 or 16, handled in vector lanes of width PPI; 1 = scalar).
  * Private arrays are sized by K only (0 <= K <= 25, clinterp.reference.bspline.MAX_DEGREE: at
  * most 2K + K(K+1)/2 + K + 1 reals or vectors); DIM is a stride and a loop bound, never an
  * array size, and the value loop is unrolled only for DIM <= BSP_UNROLL_VALUES (with K <= 8),
@@ -284,6 +284,9 @@ kernel void bspline_eval(const int n,
 #define GATHER(p, iv) __builtin_ia32_gathersiv8df((double8)(0.0), (p), (iv), (uchar)0xff, 8)
 #define SCATTER_AVX(p, iv, v) __builtin_ia32_scattersiv8df((p), (uchar)0xff, (iv), (v), 8)
 #define GATHERI(p, iv) ((int8)(GATHER8_(p, iv)))
+#elif PPI == 2
+#define GATHER(p, iv) ((RV)(GATHER2_(p, iv)))
+#define GATHERI(p, iv) ((IV)(GATHER2_(p, iv)))
 #elif PPI == 4
 #define GATHER(p, iv) ((RV)(GATHER4_(p, iv)))
 #define GATHERI(p, iv) ((IV)(GATHER4_(p, iv)))
@@ -294,13 +297,16 @@ kernel void bspline_eval(const int n,
 #define GATHER(p, iv) ((RV)(GATHER16_(p, iv)))
 #define GATHERI(p, iv) ((IV)(GATHER16_(p, iv)))
 #else
-#error "PPI must be 1, 4, 8 or 16"
+#error "PPI must be 1, 2, 4, 8 or 16"
 #endif
 
+#define GATHER2_(p, iv) (p)[(iv).s0], (p)[(iv).s1]
 #define GATHER4_(p, iv) (p)[(iv).s0], (p)[(iv).s1], (p)[(iv).s2], (p)[(iv).s3]
 #define GATHER8_(p, iv) (p)[(iv).s0], (p)[(iv).s1], (p)[(iv).s2], (p)[(iv).s3], (p)[(iv).s4], (p)[(iv).s5], (p)[(iv).s6], (p)[(iv).s7]
 #define GATHER16_(p, iv) (p)[(iv).s0], (p)[(iv).s1], (p)[(iv).s2], (p)[(iv).s3], (p)[(iv).s4], (p)[(iv).s5], (p)[(iv).s6], (p)[(iv).s7], (p)[(iv).s8], (p)[(iv).s9], (p)[(iv).sa], (p)[(iv).sb], (p)[(iv).sc], (p)[(iv).sd], (p)[(iv).se], (p)[(iv).sf]
-#if PPI == 4
+#if PPI == 2
+#define SCATTER_(o, v, dd) do { (o)[0*DIM + (dd)] = (v).s0; (o)[1*DIM + (dd)] = (v).s1; } while (0)
+#elif PPI == 4
 #define SCATTER_(o, v, dd) do { (o)[0*DIM + (dd)] = (v).s0; (o)[1*DIM + (dd)] = (v).s1; (o)[2*DIM + (dd)] = (v).s2; (o)[3*DIM + (dd)] = (v).s3; } while (0)
 #elif PPI == 8
 #define SCATTER_(o, v, dd) do { (o)[0*DIM + (dd)] = (v).s0; (o)[1*DIM + (dd)] = (v).s1; (o)[2*DIM + (dd)] = (v).s2; (o)[3*DIM + (dd)] = (v).s3; (o)[4*DIM + (dd)] = (v).s4; (o)[5*DIM + (dd)] = (v).s5; (o)[6*DIM + (dd)] = (v).s6; (o)[7*DIM + (dd)] = (v).s7; } while (0)

@@ -3,7 +3,7 @@
  * scipy.interpolate.BSpline.design_matrix computes them.
  *
  * Compile-time constants: K (degree, 0 <= K <= 25), PPI (points per work-item in vector lanes,
- * 1 = scalar, else 4, 8 or 16), DM_PAIRS (float32 only: knots as compensated pairs, see below).
+ * 1 = scalar, else 2, 4, 8 or 16), DM_PAIRS (float32 only: knots as compensated pairs, see below).
  *
  * Host contract:
  *   x      the points, real_t (already checked against the base interval by the host when
@@ -152,11 +152,16 @@ kernel void design_rows(const int n, global const real_t *x, global real_t *data
 #define CONVI(v) CAT(convert_int, PPI)(v)
 #define VLOADR CAT(vload, PPI)
 
+#define G2_(p, iv) (p)[(iv).s0], (p)[(iv).s1]
 #define G4_(p, iv) (p)[(iv).s0], (p)[(iv).s1], (p)[(iv).s2], (p)[(iv).s3]
 #define G8_(p, iv) G4_(p, iv), (p)[(iv).s4], (p)[(iv).s5], (p)[(iv).s6], (p)[(iv).s7]
 #define G16_(p, iv) G8_(p, iv), (p)[(iv).s8], (p)[(iv).s9], (p)[(iv).sa], (p)[(iv).sb], \
     (p)[(iv).sc], (p)[(iv).sd], (p)[(iv).se], (p)[(iv).sf]
-#if PPI == 4
+#if PPI == 2
+#define GATHER(p, iv) ((RV)(G2_(p, iv)))
+#define GATHERI(p, iv) ((IV)(G2_(p, iv)))
+#define SCATTER(o, v, r) do { (o)[0 * K1 + (r)] = (v).s0; (o)[1 * K1 + (r)] = (v).s1; } while (0)
+#elif PPI == 4
 #define GATHER(p, iv) ((RV)(G4_(p, iv)))
 #define GATHERI(p, iv) ((IV)(G4_(p, iv)))
 #define SC4_(o, v, r) (o)[0 * K1 + (r)] = (v).s0; (o)[1 * K1 + (r)] = (v).s1; \
@@ -180,7 +185,7 @@ kernel void design_rows(const int n, global const real_t *x, global real_t *data
     (o)[14 * K1 + (r)] = (v).se; (o)[15 * K1 + (r)] = (v).sf
 #define SCATTER(o, v, r) do { SC16_(o, v, r); } while (0)
 #else
-#error "PPI must be 1, 4, 8 or 16"
+#error "PPI must be 1, 2, 4, 8 or 16"
 #endif
 
 kernel void design_rows(const int n, global const real_t *x, global real_t *data,

@@ -10,8 +10,9 @@
  * loop bounds; each coefficient is a scalar uniform across the lanes (read from global memory).
  *
  * Compile-time constants: NDIM, D0..D3 (degree per axis; unused axes 0), NV, LANES (points per
- * work-item). Scalars (uniform branches, so one build serves every rule): outside (a code of
- * common.h; "raise" is checked on the host) and count (write flags[i] = point i is outside).
+ * work-item: 1, 2, 4, 8 or 16). Scalars (uniform branches, so one build serves every rule):
+ * outside (a code of common.h; "raise" is checked on the host) and count (write flags[i] = point
+ * i is outside).
  *
  * Points arrive as x of shape (n, NDIM) (AoS): a full item loads its LANES*NDIM contiguous values
  * with NDIM vector loads and de-interleaves them with swizzles. Measured on 2 cores (PoCL 3,
@@ -167,8 +168,34 @@ typedef struct __attribute__((packed)) {
 #define LANE(v, l)                                                                          \
     ((l) < 4 ? ((l) < 2 ? ((l) == 0 ? (v).s0 : (v).s1) : ((l) == 2 ? (v).s2 : (v).s3))      \
              : ((l) < 6 ? ((l) == 4 ? (v).s4 : (v).s5) : ((l) == 6 ? (v).s6 : (v).s7)))
+#elif LANES == 4
+/* r0 = x0 y0 z0 x1, r1 = y1 z1 x2 y2, r2 = z2 x3 y3 z3 */
+#define DEINTERLEAVE3(r0, r1, r2, X, Y, Z)   \
+    X = (vec_t)(r0.s03, r1.s2, r2.s1);       \
+    Y = (vec_t)(r0.s1, r1.s03, r2.s2);       \
+    Z = (vec_t)(r0.s2, r1.s1, r2.s03)
+/* r_k = x_k y_k z_k w_k */
+#define DEINTERLEAVE4(r0, r1, r2, r3, X, Y, Z, W)      \
+    X = (vec_t)(r0.s0, r1.s0, r2.s0, r3.s0);           \
+    Y = (vec_t)(r0.s1, r1.s1, r2.s1, r3.s1);           \
+    Z = (vec_t)(r0.s2, r1.s2, r2.s2, r3.s2);           \
+    W = (vec_t)(r0.s3, r1.s3, r2.s3, r3.s3)
+#define LANE(v, l) ((l) < 2 ? ((l) == 0 ? (v).s0 : (v).s1) : ((l) == 2 ? (v).s2 : (v).s3))
+#elif LANES == 2
+/* r0 = x0 y0, r1 = z0 x1, r2 = y1 z1 */
+#define DEINTERLEAVE3(r0, r1, r2, X, Y, Z)   \
+    X = (vec_t)(r0.s0, r1.s1);               \
+    Y = (vec_t)(r0.s1, r2.s0);               \
+    Z = (vec_t)(r1.s0, r2.s1)
+/* r0 = x0 y0, r1 = z0 w0, r2 = x1 y1, r3 = z1 w1 */
+#define DEINTERLEAVE4(r0, r1, r2, r3, X, Y, Z, W)      \
+    X = (vec_t)(r0.s0, r2.s0);                         \
+    Y = (vec_t)(r0.s1, r2.s1);                         \
+    Z = (vec_t)(r1.s0, r3.s0);                         \
+    W = (vec_t)(r1.s1, r3.s1)
+#define LANE(v, l) ((l) == 0 ? (v).s0 : (v).s1)
 #else
-#error "LANES must be 1, 8 or 16"
+#error "LANES must be 1, 2, 4, 8 or 16"
 #endif
 
 /* b[0..D] = Bernstein basis of degree D at u (vector lanes), triangular recurrence
