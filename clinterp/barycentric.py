@@ -34,8 +34,6 @@ MAX_KERNEL_DIM = 32
 
 _INT_MAX = 2**31 - 1
 
-#: fixed work-group size (PoCL compiles one work-group function per local size)
-_LOCAL_SIZE = 64
 
 
 def _check_kernel_dim(n: int) -> None:
@@ -104,7 +102,7 @@ def barycentric_coordinates_cl(
         outputs=[((n + 1,), dt)],
         consts=[w, c],
         chunk=_chunk(chunk, n + 1),
-        local_size=rt.local_size(_LOCAL_SIZE),
+        local_size=rt.layout("barycentric", dt).local_size,
         stats=stats,
     )
     return lam.reshape(*p.shape[:-1], n + 1)
@@ -166,7 +164,7 @@ def barycentric_interpolate_cl(
         outputs=[((vsize,), dt)],
         consts=[w, c, np.ascontiguousarray(a.reshape(n + 1, vsize))],
         chunk=_chunk(chunk, max(n, vsize)),
-        local_size=rt.local_size(_LOCAL_SIZE),
+        local_size=rt.layout("barycentric", dt).local_size,
         stats=stats,
     )
     return out.reshape(p.shape[:-1] + vshape)

@@ -40,17 +40,14 @@ MAX_KERNEL_DEGREE = 64
 MAX_KERNEL_RATIONAL_NU = 16
 
 
-def _lanes(dtype: np.dtype) -> int:
-    """Points per work-item: the vector width (measured on PoCL, AVX-512, 2 cores).
-
-    float32: 16 lanes at every degree (degree 64, 3-D: ~5 M points/s against ~3 with 8 lanes).
-    float64: 8 lanes at every degree since the triangles of the components advance together in
-    bezier.cl (3-D, 1e6 points, A/B: degree 20 ~27-43 against ~17-24, degree 30 ~17-22 against
-    ~9-10 M points/s with 4 lanes).
-    """
-    if dtype == np.float32:
-        return 16
-    return 8
+def _private_bytes(degree: int, dim: int, vw: int, itemsize: int, nu: int = -1) -> int:
+    """Upper bound of one work-item's private arrays in bezier.cl (``nu >= 0``: the rational
+    kernel): ``DIM <= 8`` triangles of ``N + 1`` vectors advance together, with the
+    parameters of each output vector; a larger ``DIM`` keeps one triangle."""
+    vec = vw * itemsize
+    if nu >= 0:
+        return (degree + 1 + 2 * (nu + 1) + 4) * vec
+    return ((dim if dim <= 8 else 1) * (degree + 3) + 4) * vec
 
 
 def _slot_table(d: np.ndarray, vw: int) -> np.ndarray:
@@ -149,7 +146,8 @@ def _evaluate_cl(
         return np.zeros((*x.shape, *vshape), dtype=dt)
     rt = engine.get_runtime(device)
     rt.check_dtype(dt)
-    vw = _lanes(dt) if rt.variant == "lanes" else 1
+    lay = rt.layout("bezier", dt)
+    vw = lay.lanes
     prog = rt.program("bezier", dt, {"N": degree, "DIM": dim, "VW": vw, "BZ_KERNELS": 1})
     (out,) = engine.launch(
         rt,
@@ -161,6 +159,8 @@ def _evaluate_cl(
         consts=[_slot_table(d.astype(dt).reshape(degree + 1, dim), vw)],
         chunk=chunk,
         points_per_item=vw,
+        local_size=lay.local_size,
+        private_bytes=_private_bytes(degree, dim, vw, dt.itemsize),
         stats=stats,
     )
     return out.reshape(x.shape + vshape)
@@ -247,7 +247,8 @@ def _rational_cl(
     ).astype(dt)
     rt = engine.get_runtime(device)
     rt.check_dtype(dt)
-    vw = _lanes(dt) if rt.variant == "lanes" else 1
+    lay = rt.layout("bezier_rational", dt)
+    vw = lay.lanes
     prog = rt.program("bezier", dt, {"N": degree, "DIM": dim, "VW": vw, "NU": nu,
                                      "BZ_KERNELS": 2})
     (out,) = engine.launch(
@@ -260,6 +261,8 @@ def _rational_cl(
         consts=[table],
         chunk=chunk,
         points_per_item=vw,
+        local_size=lay.local_size,
+        private_bytes=_private_bytes(degree, dim, vw, dt.itemsize, nu),
         stats=stats,
     )
     return out.reshape(x.shape + vshape)

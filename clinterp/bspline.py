@@ -53,11 +53,6 @@ _INT_MAX = 2**31 - 1
 #: coefficients.
 MAX_KERNEL_VALUE_SIZE = _INT_MAX // 16
 
-#: points per work-item (vector lanes) on CPU devices, by itemsize: one AVX-512 register
-_PPI = {4: 16, 8: 8}
-#: fixed work-group size: PoCL specialises (compiles) a kernel per work-group size, so letting it
-#: choose one per launch size would recompile for almost every new number of points
-_LOCAL_SIZE = 64
 #: compile the portable vector path even where AVX-512 gathers exist (tests use it to check the
 #: path that GPUs and Oclgrind take, on PoCL)
 _FORCE_GENERIC = False
@@ -332,8 +327,8 @@ def _launch(
     td, cd, kd = bspline_derivative_coefficients(t, c, k, nu)
     cols = cd.shape[1]
     dim = cols - int(rational)
-    defines = {"K": kd, "DIM": dim,
-               "PPI": _PPI[dt.itemsize] if rt.variant == "lanes" else 1}
+    lay = rt.layout("bspline", dt)
+    defines = {"K": kd, "DIM": dim, "PPI": lay.lanes}
     if rational:
         defines["BSP_RATIONAL"] = 1
     if periodic:
@@ -386,7 +381,9 @@ def _launch(
         scalars=scalars,
         chunk=chunk,
         points_per_item=ppi,
-        local_size=rt.local_size(_LOCAL_SIZE),
+        local_size=lay.local_size,
+        # knots (and their low parts), alphas and one coefficient column per work-item
+        private_bytes=(5 * kd + kd * (kd + 1) // 2 + 8) * ppi * dt.itemsize,
         stats=stats,
     )
     return out

@@ -5,9 +5,23 @@ Nothing here touches OpenCL at import time. The default device is chosen on firs
 "platform / device name"), else the first GPU, else the first CPU device (PoCL).
 
 Environment settings (``CLINTERP_DEVICE``, ``CLINTERP_CHUNK``: :func:`default_chunk`,
-``CLINTERP_POOL_BYTES``: :class:`OutputPool`, ``CLINTERP_VARIANT``: :class:`Runtime`) are read
-when first needed, not at import; a value outside the accepted forms raises an error that names
-the variable and the value (NoOpenCLError for a device that does not exist, ValueError else).
+``CLINTERP_POOL_BYTES``: :class:`OutputPool`, ``CLINTERP_VARIANT``, ``CLINTERP_LANES``,
+``CLINTERP_TUNING``: :meth:`Runtime.layout`, ``CLINTERP_DEBUG``: build logs) are read when first
+needed, not at import; a value outside the accepted forms raises an error that names the
+variable and the value (NoOpenCLError for a device that does not exist, ValueError else).
+:func:`check_environment` checks them all at once, before any work.
+
+Kernel layouts. Every kernel family (:data:`FAMILIES`) runs in a layout chosen per device: the
+points per work-item ("lanes", held in the lanes of explicit vector types) and the work-group
+size. The default is the device's native vector width (``native_vector_width_float/double``:
+AVX2 8/4, AVX-512 16/8, NEON 4/2, GPUs 1); a tuning file written by ``clinterp tune`` for the
+device replaces it; ``CLINTERP_LANES`` forces one width for experiments. Every launch has an
+explicit work-group size, bounded on CPU devices so that the private memory of one group fits
+the worker thread's stack (:data:`PRIVATE_BUDGET`).
+
+Compiler output never reaches the user: the build log and whatever the compiler writes to file
+descriptor 2 during a build are kept in :attr:`Runtime.build_logs` (printed with
+``CLINTERP_DEBUG=1``, shown by ``clinterp devices -v``, part of :class:`KernelBuildError`).
 
 Every evaluator moves its data through :func:`launch`, which normalises arrays once, splits the
 points into chunks that fit the device, avoids copies on CPU devices (``USE_HOST_PTR``) and
@@ -16,31 +30,50 @@ returns numpy arrays.
 
 from __future__ import annotations
 
+import contextlib
 import os
-import re
 import sys
+import tempfile
 import threading
-from collections.abc import Mapping, Sequence
+import warnings
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
-from fractions import Fraction
 from functools import cache
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from . import _signals
+from . import _signals, _tuning
+from ._env import (
+    LANE_WIDTHS,
+    VARIANTS,
+    _env,
+    _env_lanes,
+    _parse_count,
+    _parse_size,
+    _variant_env,
+    _variant_for,
+    check_environment,
+)
 from ._validate import check_int
 from .errors import DeviceCapabilityError, KernelBuildError, NoOpenCLError
 
 __all__ = [
+    "FAMILIES",
+    "LANE_WIDTHS",
     "OUTSIDE_CODES",
+    "PRIVATE_BUDGET",
     "VARIANTS",
     "DeviceInfo",
+    "Family",
+    "Layout",
     "Runtime",
+    "check_environment",
     "default_chunk",
     "devices",
     "get_runtime",
+    "group_size",
     "kernel_source",
     "launch",
     "output_pool",
@@ -93,6 +126,9 @@ class DeviceInfo:
         OpenCL version string of the device.
     driver : str
         Driver version.
+    native_float, native_double : int
+        The device's native vector widths (``CL_DEVICE_NATIVE_VECTOR_WIDTH_FLOAT/DOUBLE``):
+        the default points per work-item of the vector kernels (0: no fp64).
     """
 
     index: int
@@ -105,12 +141,15 @@ class DeviceInfo:
     compute_units: int
     version: str
     driver: str
+    native_float: int = 1
+    native_double: int = 1
 
     def __str__(self) -> str:
         gib = self.global_mem_bytes / 2**30
         return (
             f"[{self.index}] {self.platform} / {self.name} ({self.type}, "
-            f"{self.compute_units} CU, {gib:.1f} GiB, fp64={'yes' if self.fp64 else 'no'})"
+            f"{self.compute_units} CU, {gib:.1f} GiB, fp64={'yes' if self.fp64 else 'no'}, "
+            f"native vector width float {self.native_float} double {self.native_double})"
         )
 
 
@@ -161,7 +200,19 @@ def _info(index: int, dev: Any) -> DeviceInfo:
         compute_units=int(dev.max_compute_units),
         version=dev.version.strip(),
         driver=dev.driver_version.strip(),
+        native_float=_native_width(dev, "float"),
+        native_double=_native_width(dev, "double") if _has_fp64(dev) else 0,
     )
+
+
+def _native_width(dev: Any, kind: str) -> int:
+    """The device's native vector width of ``kind`` rounded down to a width the kernels
+    compile for (1 when it reports none)."""
+    try:
+        w = int(getattr(dev, f"native_vector_width_{kind}"))
+    except Exception:  # pragma: no cover - drivers without the query
+        w = 1
+    return max((v for v in LANE_WIDTHS if v <= max(w, 1)), default=1)
 
 
 def devices() -> list[DeviceInfo]:
@@ -217,11 +268,84 @@ def _default_device() -> Any:
     return devs[0]
 
 
+#: bytes of private memory one work-group may hold on a CPU device: PoCL runs a work-group as a
+#: loop over its work-items on one worker thread and keeps the private arrays of all of them
+#: on that thread's stack when they do not fit in registers (AVX2 spills what AVX-512 kept in
+#: registers). Measured on PoCL 3.0, Zen 3: degree-15 Bezier, 3-D, 16 float32 lanes (~3.5 kB
+#: per work-item) ran with 1024 work-items per group (3.5 MB) and crashed with 3125 (11 MB).
+PRIVATE_BUDGET = 1 << 20
+
+
+@dataclass(frozen=True)
+class Family:
+    """A kernel family whose layout the runtime chooses.
+
+    Attributes
+    ----------
+    lanes : bool
+        Whether its kernels take several points per work-item in vector lanes.
+    local_size : int
+        Work-group size (work-items) of the CPU layout when nothing else is known. PoCL
+        compiles one work-group function per local size, so it is fixed per program.
+    doc : str
+        What the family computes (``clinterp devices`` and ``clinterp tune`` show it).
+    """
+
+    lanes: bool
+    local_size: int
+    doc: str
+
+
+#: every kernel family, by the name used in tuning files and ``clinterp devices``
+FAMILIES: dict[str, Family] = {
+    "bezier": Family(True, 16, "Bezier curves, de Casteljau (bezier_eval)"),
+    "bezier_rational": Family(True, 16, "rational Bezier curves (bezier_rational)"),
+    "bpoly": Family(False, 64, "piecewise Bezier, BPoly layout (bpoly_eval)"),
+    "bspline": Family(True, 64, "B-splines and NURBS curves, de Boor (bspline_eval)"),
+    "design_rows": Family(True, 64, "B-spline design matrix rows (design_rows)"),
+    "tensor_bernstein": Family(True, 16, "tensor Bernstein, distortion fields (tensor_bernstein)"),
+    "tensor_records": Family(True, 16, "LAS/LAZ records corrected in place (float64)"),
+    "tensor_bspline": Family(False, 16, "tensor-product B-splines (tensor_bspline)"),
+    "grid": Family(False, 64, "N-linear grid interpolation (grid_eval)"),
+    "grid_nearest": Family(False, 64, "nearest-node grid lookup (grid_nearest)"),
+    "barycentric": Family(False, 64, "barycentric coordinates and interpolation"),
+}
+
+
+@dataclass(frozen=True)
+class Layout:
+    """How a kernel family runs on a device.
+
+    Attributes
+    ----------
+    lanes : int
+        Points per work-item (one of :data:`LANE_WIDTHS`).
+    local_size : int
+        Work-items per work-group (before the private-memory bound of :func:`launch`).
+    origin : str
+        Where it came from: ``"native"`` (the device's native vector width), ``"tuned"`` (the
+        tuning file), ``"CLINTERP_LANES"``, ``"scalar"`` (one point per work-item: the GPU
+        layout, or ``CLINTERP_VARIANT=scalar``) or ``"fixed"`` (a family without lanes).
+    """
+
+    lanes: int
+    local_size: int
+    origin: str
+
+
+
+
 class Runtime:
     """A device with its context, in-order profiling queue and program cache.
 
     One :class:`Runtime` exists per device (see :func:`get_runtime`); programs are built once per
     (source, dtype, compile-time constants) and reused.
+
+    Attributes
+    ----------
+    build_logs : dict of str to str
+        Compiler output of every build of this runtime that produced any (the build log and
+        what the compiler wrote to file descriptor 2), keyed by ``"<file> <options>"``.
     """
 
     def __init__(self, device: Any, context: Any = None, queue: Any = None) -> None:
@@ -241,37 +365,134 @@ class Runtime:
         #: compilers map them to SIMD registers) or "scalar" (one point per work-item, larger
         #: work-groups: GPUs). ``CLINTERP_VARIANT`` = lanes | scalar overrides the device type.
         self.variant = _variant_for(self.is_cpu)
+        #: the variant was chosen by CLINTERP_VARIANT or :meth:`with_variant`, not the device
+        #: type: tuning files do not apply, and "scalar" is one point per work-item
+        self.forced_variant = _variant_env() not in ("", "auto")
         self.fp64 = _has_fp64(device)
         self.max_alloc = int(device.max_mem_alloc_size)
         self.max_work_group = int(device.max_work_group_size)
+        self.native_lanes = {np.dtype(np.float32): _native_width(device, "float"),
+                             np.dtype(np.float64): _native_width(device, "double")}
+        self.build_logs: dict[str, str] = {}
+        self._tuned: dict | bool | None = False  # False: not read yet
+        self._variants: dict[str, Runtime] = {}
+        self._pins: dict[tuple[str, str], Layout] = {}
         self._programs: dict[tuple, Any] = {}
         self._lock = threading.Lock()
         # kernel objects hold their arguments, so each thread gets its own
         self._kernels = threading.local()
 
-    def lanes(self, dtype: Any) -> int:
-        """Points per work-item of the vectorised kernels: one SIMD register of ``dtype`` on the
-        "lanes" variant (16 float32, 8 float64: AVX-512), 1 on "scalar"."""
-        if self.variant == "scalar":
-            return 1
-        return 16 if np.dtype(dtype) == np.float32 else 8
+    # ---------------------------------------------------------------------------- layouts
+    def tuning_key(self) -> _tuning.TuningKey:
+        """The key of this device's tuning file (device, driver, clinterp version)."""
+        from . import __version__
 
-    def local_size(self, lanes_default: int) -> int:
-        """Work-group size: the module's tuned CPU value on "lanes", 64 work-items (two
-        warps / one wavefront) bounded by the device's limit on "scalar"."""
+        return _tuning.TuningKey(
+            platform=self.device.platform.name.strip(), device=self.device.name.strip(),
+            driver=self.device.driver_version.strip(), device_version=self.device.version.strip(),
+            clinterp=__version__,
+        )
+
+    def tuned(self) -> dict | None:
+        """The entries of this device's tuning file (read once), or None: no file,
+        ``CLINTERP_TUNING=0``, a forced variant, or a file that was ignored with a warning."""
+        if self._tuned is False:
+            tuned = None
+            if _tuning.enabled() and not self.forced_variant:
+                families = {k: f.lanes for k, f in FAMILIES.items()}
+                tuned = _tuning.load(self.tuning_key(), families, self.max_work_group)
+            self._tuned = tuned
+        return self._tuned  # type: ignore[return-value]
+
+    def layout(self, family: str, dtype: Any) -> Layout:
+        """The layout of kernel family ``family`` (a key of :data:`FAMILIES`) in ``dtype``.
+
+        Lanes: 1 on the "scalar" variant when it is forced (``CLINTERP_VARIANT=scalar``,
+        :meth:`with_variant`) and for families without lanes; else ``CLINTERP_LANES`` when
+        set; else the tuning file's choice; else 1 on the "scalar" variant (GPUs) and the
+        device's native vector width of ``dtype`` on "lanes" (CPUs). Work-group size: the
+        tuning file's (when its lanes are used), else the family's CPU default on "lanes" and
+        64 on "scalar", never above the device's limit.
+        """
+        fam = FAMILIES.get(family)
+        if fam is None:
+            raise ValueError(f"unknown kernel family {family!r}; known: {sorted(FAMILIES)}")
+        dt = np.dtype(dtype)
+        pinned = self._pins.get((family, dt.name))
+        if pinned is not None:
+            return pinned
+        scalar = self.variant == "scalar"
+        default_local = min(64 if scalar else fam.local_size, self.max_work_group)
+        dname = dt.name
+        tuned = (self.tuned() or {}).get(family, {}).get(dname)
+        if not fam.lanes or (scalar and self.forced_variant):
+            if tuned is not None and fam.lanes is False:
+                return Layout(1, min(tuned["local_size"], self.max_work_group), "tuned")
+            return Layout(1, default_local, "scalar" if scalar else "fixed")
+        env = _env_lanes()
+        if env is not None:
+            return Layout(env, default_local, "CLINTERP_LANES")
+        if tuned is not None:
+            return Layout(tuned["lanes"], min(tuned["local_size"], self.max_work_group), "tuned")
+        if scalar:
+            return Layout(1, default_local, "scalar")
+        return Layout(self.native_lanes.get(dt, 1), default_local, "native")
+
+    def lanes(self, dtype: Any, family: str | None = None) -> int:
+        """Points per work-item of ``family``'s vector kernels in ``dtype`` (see
+        :meth:`layout`); without a family, the layout of a vector family with no tuning."""
+        if family is not None:
+            return self.layout(family, dtype).lanes
+        if self.variant == "scalar" and (self.forced_variant or _env_lanes() is None):
+            return 1
+        env = _env_lanes()
+        return env if env is not None else self.native_lanes.get(np.dtype(dtype), 1)
+
+    def local_size(self, lanes_default: int, family: str | None = None,
+                   dtype: Any = None) -> int:
+        """Work-group size: ``family``'s (see :meth:`layout`) when given, else the module's
+        CPU value on "lanes" and 64 work-items (two warps / one wavefront) on "scalar", bounded
+        by the device's limit."""
+        if family is not None:
+            return self.layout(family, np.float32 if dtype is None else dtype).local_size
         if self.variant == "scalar":
             return max(1, min(64, self.max_work_group))
-        return lanes_default
+        return max(1, min(lanes_default, self.max_work_group))
+
+    def with_layout(self, family: str, dtype: Any, lanes: int, local_size: int) -> Runtime:
+        """A runtime on the same device, context, queue and program cache whose
+        :meth:`layout` of ``family`` in ``dtype`` is the one given (``clinterp tune`` times
+        the candidates this way)."""
+        fam = FAMILIES.get(family)
+        if fam is None:
+            raise ValueError(f"unknown kernel family {family!r}; known: {sorted(FAMILIES)}")
+        if lanes not in LANE_WIDTHS or (lanes != 1 and not fam.lanes):
+            raise ValueError(f"lanes must be one of {LANE_WIDTHS} (1 for {family}), got {lanes}")
+        local = check_int(local_size, "local_size", 1)
+        if local > self.max_work_group:
+            raise ValueError(f"local_size {local} exceeds the device's limit "
+                             f"{self.max_work_group}")
+        other = Runtime(self.device, self.context, self.queue)
+        other.variant, other.forced_variant = self.variant, self.forced_variant
+        other._tuned = self._tuned
+        other._programs, other._lock, other.build_logs = self._programs, self._lock, self.build_logs
+        other._pins = {**self._pins, (family, np.dtype(dtype).name): Layout(lanes, local, "pinned")}
+        return other
 
     def with_variant(self, variant: str) -> Runtime:
         """A runtime on the same device, context and queue with the other kernel layout (tests,
         :mod:`clinterp.selfcheck`: the GPU layout runs on a CPU too)."""
         if variant not in VARIANTS:
             raise ValueError(f"variant must be one of {VARIANTS}, got {variant!r}")
-        if variant == self.variant:
+        if variant == self.variant and self.forced_variant:
             return self
-        other = Runtime(self.device, self.context, self.queue)
-        other.variant = variant
+        with self._lock:
+            other = self._variants.get(variant)
+            if other is None:
+                other = Runtime(self.device, self.context, self.queue)
+                other.variant = variant
+                other.forced_variant = True
+                self._variants[variant] = other
         return other
 
     def kernel(self, program: Any, name: str) -> Any:
@@ -335,12 +556,68 @@ class Runtime:
             options += [f"-D{k}={v}" for k, v in defs.items()]
             text = kernel_source(source)
             cl = _cl()
-            try:
-                prog = cl.Program(self.context, text).build(options=options)
-            except cl.RuntimeError as exc:
-                raise KernelBuildError(f"{source}.cl", options, str(exc), exc) from exc
+            label = f"{source}.cl {' '.join(options)}"
+            with _quiet_build() as captured:
+                try:
+                    prog = cl.Program(self.context, text).build(options=options)
+                    error = None
+                except cl.RuntimeError as exc:
+                    prog, error = None, exc
+            log = captured[0] if captured else ""
+            if prog is not None:
+                try:
+                    blog = prog.get_build_info(self.device, cl.program_build_info.LOG)
+                except cl.Error:  # pragma: no cover - drivers without a log
+                    blog = ""
+                log = "\n".join(p for p in (str(blog).strip(), log.strip()) if p)
+            if log:
+                self.build_logs[label] = log
+                if _env("CLINTERP_DEBUG"):
+                    print(f"clinterp: build log of {label}:\n{log}", file=sys.stderr)
+            if error is not None:
+                detail = str(error)
+                if log and log not in detail:
+                    detail = f"{detail}\n{log}"
+                raise KernelBuildError(f"{source}.cl", options, detail, error) from error
             self._programs[cache_key] = prog
             return prog
+
+
+#: one build at a time redirects file descriptor 2 (the compiler writes there)
+_FD2_LOCK = threading.Lock()
+
+
+@contextlib.contextmanager
+def _quiet_build() -> Iterator[list[str]]:
+    """Keep the compiler's output away from the user during a build.
+
+    pyopencl's ``CompilerWarning`` is suppressed, and file descriptor 2 (where PoCL's clang
+    prints "N warnings generated.") is sent to a temporary file; the list yielded receives that
+    text when the block ends. Other threads' writes to stderr during the build land there too;
+    builds are short and rare (each program is built once per runtime).
+    """
+    cl = _cl()
+    captured: list[str] = []
+    with _FD2_LOCK, warnings.catch_warnings():
+        warnings.simplefilter("ignore", getattr(cl, "CompilerWarning", UserWarning))
+        try:
+            sys.stderr.flush()
+        except (AttributeError, OSError, ValueError):
+            pass
+        try:
+            saved = os.dup(2)
+        except OSError:  # no file descriptor 2: nothing to protect
+            yield captured
+            return
+        with tempfile.TemporaryFile() as tmp:
+            os.dup2(tmp.fileno(), 2)
+            try:
+                yield captured
+            finally:
+                os.dup2(saved, 2)
+                os.close(saved)
+                tmp.seek(0)
+                captured.append(tmp.read(1 << 20).decode("utf-8", "replace"))
 
 
 def _kernel_dirs() -> list[Path]:
@@ -368,19 +645,6 @@ def kernel_source(source: str) -> str:
         raise FileNotFoundError(f"no kernel file {path}")
     common = (d / "common.h").read_text()
     return f"{common}\n#line 1 \"{source}.cl\"\n{path.read_text()}"
-
-
-#: kernel layouts (:attr:`Runtime.variant`)
-VARIANTS = ("lanes", "scalar")
-
-
-def _variant_for(is_cpu: bool) -> str:
-    env = os.environ.get("CLINTERP_VARIANT", "").strip().lower()
-    if env in ("", "auto"):
-        return "lanes" if is_cpu else "scalar"
-    if env not in VARIANTS:
-        raise ValueError(f"CLINTERP_VARIANT must be one of {VARIANTS} or 'auto', got {env!r}")
-    return env
 
 
 _RUNTIMES: dict[int, Runtime] = {}
@@ -427,60 +691,6 @@ def get_runtime(device: Any = None) -> Runtime:
         return rt
 
 
-def _env(name: str) -> str | None:
-    """The value of environment variable ``name``, or None when unset or blank."""
-    raw = os.environ.get(name)
-    return raw if raw is not None and raw.strip() else None
-
-
-_NUMBER = re.compile(r"[0-9][0-9_]*(\.[0-9_]*)?([eE][+]?[0-9]{1,2})?")
-
-
-def _parse_count(name: str, raw: str) -> int:
-    """A positive whole number: ``4096``, ``1_000_000``, ``1e6``, ``2.5e5``."""
-    text = raw.strip()
-    value = None
-    if _NUMBER.fullmatch(text):
-        try:
-            exact = Fraction(text.replace("_", ""))
-        except ValueError:
-            exact = None
-        if exact is not None and exact.denominator == 1:
-            value = int(exact)
-    if value is None or value < 1:
-        raise ValueError(
-            f"{name}={raw!r} is not a positive whole number of points (accepted: 4096, "
-            "1_000_000, 1e6)"
-        )
-    return value
-
-
-#: units of CLINTERP_POOL_BYTES (case-insensitive)
-_SIZE_UNITS = {"": 1, "b": 1, "k": 10**3, "kb": 10**3, "m": 10**6, "mb": 10**6, "g": 10**9,
-               "gb": 10**9, "t": 10**12, "tb": 10**12, "kib": 2**10, "mib": 2**20,
-               "gib": 2**30, "tib": 2**40}
-_SIZE = re.compile(r"([0-9][0-9_]*(?:\.[0-9_]*)?(?:[eE][+]?[0-9]{1,2})?)\s*([A-Za-z]*)")
-
-
-def _parse_size(name: str, raw: str) -> int:
-    """A byte count >= 0: ``10000000``, ``1e9``, ``512MiB``, ``1.5 GiB``, ``64kB`` (k, M, G, T
-    powers of 1000; KiB, MiB, GiB, TiB powers of 1024; case-insensitive)."""
-    m = _SIZE.fullmatch(raw.strip())
-    value = None
-    if m and m.group(2).lower() in _SIZE_UNITS:
-        try:
-            exact = Fraction(m.group(1).replace("_", "")) * _SIZE_UNITS[m.group(2).lower()]
-        except ValueError:
-            exact = None
-        if exact is not None and exact.denominator == 1:
-            value = int(exact)
-    if value is None or value < 0:
-        raise ValueError(
-            f"{name}={raw!r} is not a size in bytes (accepted: a whole number of bytes >= 0 "
-            "such as 10000000 or 1e9, or one with a unit: 64kB, 512MiB, 1.5GiB; "
-            "k/M/G/T = 1000^n, KiB/MiB/GiB/TiB = 1024^n; 0 turns the pool off)"
-        )
-    return value
 
 
 def default_chunk(rt: Runtime, bytes_per_point: int) -> int:
@@ -643,6 +853,7 @@ def launch(
     chunk: int | None = None,
     points_per_item: int = 1,
     local_size: int | None = None,
+    private_bytes: int = 0,
     stats: dict | None = None,
 ) -> list[np.ndarray]:
     """Run ``kernel_name`` over ``n`` points and return its per-point outputs.
@@ -678,10 +889,16 @@ def launch(
     points_per_item : int
         Points handled by one work-item (the kernel's ``PPI``).
     local_size : int, optional
-        Work-group size; default lets the implementation choose.
+        Work-group size; default: :meth:`Runtime.local_size` of 16. Never left to the
+        implementation (PoCL then chose groups as large as the whole launch, whose private
+        arrays overflowed the worker thread's stack), and on CPU devices bounded so that
+        ``local_size * private_bytes <= PRIVATE_BUDGET``.
+    private_bytes : int
+        An upper bound of the private memory of one work-item (its arrays, as if none were
+        kept in registers); 0: small.
     stats : dict, optional
         Filled with ``kernel_s`` (device time of the kernels, from profiling events),
-        ``chunks`` and ``chunk``.
+        ``chunks``, ``chunk`` and ``local_size`` (the work-group size used).
 
     Returns
     -------
@@ -719,6 +936,7 @@ def launch(
     chunk = min(check_int(chunk, "chunk", 1), 2**31 - 1)
     if any(per_item):  # item rows must not straddle chunks
         chunk = max(ppi, chunk - chunk % ppi)
+    local = group_size(rt, local_size, private_bytes)
     ctx, queue = rt.context, rt.queue
     mf = cl.mem_flags
     const_bufs = []
@@ -762,13 +980,9 @@ def launch(
                 cl.enqueue_copy(queue, b, a[start:stop], is_blocking=False)
             bin_, bio, bout = dev_in, dev_io, dev_out
         items = -(-m // ppi)
-        if local_size:
-            gsize = -(-items // local_size) * local_size
-            lsize: tuple[int] | None = (local_size,)
-        else:
-            gsize, lsize = items, None
+        gsize = -(-items // local) * local
         kernel.set_args(np.int32(m), *bin_, *bio, *bout, *const_bufs, *scalars)
-        ev = cl.enqueue_nd_range_kernel(queue, kernel, (gsize,), lsize)
+        ev = cl.enqueue_nd_range_kernel(queue, kernel, (gsize,), (local,))
         events.append(ev)
         if zero_copy:
             for o, it, b in zip([*ios, *outs], [False] * len(ios) + per_item, [*bio, *bout]):
@@ -789,5 +1003,17 @@ def launch(
             ks = sum((e.profile.end - e.profile.start) * 1e-9 for e in events)
         except cl.Error:  # queue without profiling
             ks = float("nan")
-        stats.update(kernel_s=ks, chunks=n_chunks, chunk=chunk)
+        stats.update(kernel_s=ks, chunks=n_chunks, chunk=chunk, local_size=local)
     return outs
+
+
+def group_size(rt: Runtime, local_size: int | None, private_bytes: int = 0) -> int:
+    """The work-group size :func:`launch` uses: ``local_size`` (default
+    :meth:`Runtime.local_size` of 16), at most the device's limit, and on CPU devices at most
+    ``PRIVATE_BUDGET // private_bytes`` work-items (at least 1)."""
+    local = rt.local_size(16) if local_size is None else check_int(local_size, "local_size", 1)
+    local = min(local, max(1, rt.max_work_group))
+    pb = check_int(private_bytes, "private_bytes", 0)
+    if rt.is_cpu and pb > 0:
+        local = min(local, max(1, PRIVATE_BUDGET // pb))
+    return local

@@ -72,9 +72,6 @@ UNIFORM_RTOL = 0.01
 
 _INT_MAX = 2**31 - 1
 
-#: fixed work-group size: PoCL compiles one work-group function per local size, so leaving the
-#: choice to it (it varies with the number of points) would recompile for new sizes
-_LOCAL_SIZE = 64
 #: points per work-group of the AVX-512 lane kernels (4 items of 16 float32 points, 8 of 8 float64)
 _LOCAL_POINTS_LANES = 64
 #: lane kernel and its points per work-item, per dtype
@@ -210,12 +207,12 @@ def _run(
             rt, rt.program("grid", prep.dtype, defines), "grid_nearest", n=xf.shape[0],
             inputs=[xf], outputs=[((prep.vsize,), prep.dtype)],
             consts=[prep.nodes, prep.values, prep.meta, prep.unif], chunk=chunk,
-            local_size=rt.local_size(_LOCAL_SIZE), stats=stats,
+            local_size=rt.layout("grid_nearest", prep.dtype).local_size, stats=stats,
         )
         if stats is not None:
             stats["kernel"] = "grid_nearest"
         return out
-    kernel, ppi, local = "grid_eval", 1, rt.local_size(_LOCAL_SIZE)
+    kernel, ppi, local = "grid_eval", 1, rt.layout("grid", prep.dtype).local_size
     if lanes and rt.variant == "lanes":
         prog = rt.program("grid", prep.dtype, {**defines, "LANES16": 1})
         name, lanes_ppi = _LANE_KERNELS[prep.dtype]

@@ -40,8 +40,6 @@ if TYPE_CHECKING:  # clinterp.bspline imports this module for BSpline.design_mat
 
 __all__ = ["design_matrix", "design_matrix_bound", "make_interp_spline"]
 
-#: work-group size of the "lanes" layout (as kernels/bspline.cl)
-_LOCAL_SIZE = 64
 #: largest system make_interp_spline solves as a dense matrix when scipy is missing
 DENSE_LIMIT = 4000
 #: on zero-copy (CPU) devices the kernel writes into fresh arrays of the result (False: into
@@ -183,7 +181,8 @@ def design_matrix(
         if stats is not None:
             stats.update(kernel_s=0.0, chunks=0, chunk=0)
         return _csr_from_rows(np.zeros((0, k + 1), dt), np.zeros(0, np.int64), n)
-    defines = {"K": k, "PPI": rt.lanes(dt)}
+    lay = rt.layout("design_rows", dt)
+    defines = {"K": k, "PPI": lay.lanes}
     if dt == np.float64:
         tr = np.ascontiguousarray(t)
         tv, knots = tr, [tr]
@@ -217,7 +216,8 @@ def design_matrix(
         scalars=[np.int32(tab.size), np.int32(win), dt.type(tr[k]), inv],
         chunk=chunk,
         points_per_item=defines["PPI"],
-        local_size=rt.local_size(_LOCAL_SIZE),
+        local_size=lay.local_size,
+        private_bytes=2 * (k + 2) * lay.lanes * dt.itemsize,  # h and hh
         stats=stats,
     )
     data, cols = inouts if own else out

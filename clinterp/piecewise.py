@@ -52,8 +52,6 @@ from .reference.piecewise import (
 
 __all__ = ["PiecewiseBezier", "piecewise_bezier_bound", "piecewise_bezier_evaluate_cl"]
 
-#: work-group size (PoCL compiles a kernel per work-group size; a fixed one avoids recompiling)
-_LOCAL_SIZE = 64
 _INT_MAX = 2**31 - 1
 
 
@@ -156,7 +154,8 @@ def _evaluate_cl(
         scalars=[np.int32(m), np.int32(tab.size), np.int32(win), dt.type(asc[0]), inv, sgn,
                  np.int32(bool(ext))],
         chunk=chunk,
-        local_size=rt.local_size(_LOCAL_SIZE),
+        local_size=rt.layout("bpoly", dt).local_size,
+        private_bytes=(k + 4) * dt.itemsize,
         stats=stats,
     )
     return out.reshape(x.shape + vshape)

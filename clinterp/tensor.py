@@ -68,9 +68,14 @@ MAX_KERNEL_TERMS = 10000
 _UNROLL_BUDGET = 4096
 
 
-#: work-group size of every launch: fixed, so that PoCL compiles one work-group function per
-#: program instead of one per distinct global size (it specialises on the local size)
-_LOCAL_SIZE = 16
+def _private_bytes(degrees: tuple[int, ...], nv: int, lanes: int, itemsize: int) -> int:
+    """Upper bound of one work-item's private arrays in tensor.cl (``lanes`` points): the
+    coordinates, the basis values and derivatives per axis, the contraction's accumulators per
+    level and the lane-transposing scratch of the loads and stores."""
+    ndim = len(degrees)
+    vectors = (4 * ndim + 2 * sum(d + 1 for d in degrees) + 4 * nv * (ndim + 1)
+               + 2 * nv * ndim + 8)
+    return vectors * lanes * itemsize
 
 
 def _check_kernel_shape(ndim: int, degrees: tuple[int, ...]) -> None:
@@ -236,7 +241,8 @@ def _bernstein_cl(
         outside = "extrapolate"
     count = stats is not None
     n = xf.shape[0]
-    lanes = rt.lanes(dtype)
+    lay = rt.layout("tensor_bernstein", dtype)
+    lanes = lay.lanes
     if stats is not None:
         stats.update(kernel_s=0.0, chunks=0, chunk=0, n_outside=0)
     shape = (*x.shape[:-1], *vshape)
@@ -271,7 +277,8 @@ def _bernstein_cl(
             consts=[coef.reshape(-1), box],
             scalars=[np.int32(engine.OUTSIDE_CODES[outside]), np.int32(count and g == 0),
                      np.int32(clamp_point)],
-            chunk=chunk, points_per_item=lanes, local_size=rt.local_size(_LOCAL_SIZE),
+            chunk=chunk, points_per_item=lanes, local_size=lay.local_size,
+            private_bytes=_private_bytes(degrees, v1 - v0, lanes, dtype.itemsize),
             stats=part_stats,
         )
         _merge_stats(stats, part_stats)
@@ -343,7 +350,9 @@ def tensor_bernstein_records_cl(
     dtype = np.dtype(np.float64)
     rt.check_dtype(dtype)
     defines = {"KIND": 2, "NDIM": 3, "NV": 3, "D0": degrees[0], "D1": degrees[1],
-               "D2": degrees[2], "DISP": int(bool(displacement)), "LANES": rt.lanes(dtype)}
+               "D2": degrees[2], "DISP": int(bool(displacement))}
+    lay = rt.layout("tensor_records", dtype)
+    defines["LANES"] = lay.lanes
     box = (displacement_box(lo, hi, dtype) if displacement
            else np.concatenate([lo, hi]).astype(np.float64))
     prog = rt.program("tensor", dtype, defines)
@@ -355,7 +364,8 @@ def tensor_bernstein_records_cl(
                 box, conv],
         scalars=[np.int32(engine.OUTSIDE_CODES[outside]), np.int32(1),
                  np.int32(bool(clamp_point)), np.int32(L)],
-        chunk=chunk, points_per_item=defines["LANES"], local_size=rt.local_size(_LOCAL_SIZE),
+        chunk=chunk, points_per_item=lay.lanes, local_size=lay.local_size,
+        private_bytes=_private_bytes(degrees, 3, lay.lanes, 8),
         stats=stats,
     )
     if n == 0:
@@ -515,7 +525,9 @@ def _bspline_cl(
             outputs=outputs,
             consts=[coef.reshape(-1), *knot_tables, meta],
             scalars=[np.int32(bool(extrapolate))], chunk=chunk,
-            local_size=rt.local_size(_LOCAL_SIZE), stats=part_stats,
+            local_size=rt.layout("tensor_bspline", dtype).local_size,
+            private_bytes=_private_bytes(tuple(ks), v1 - v0, 1, dtype.itemsize),
+            stats=part_stats,
         )
         _merge_stats(stats, part_stats)
         parts.append(res[0])

@@ -19,6 +19,10 @@
 #ifndef CLINTERP_COMMON_H
 #define CLINTERP_COMMON_H
 
+#ifdef CLINTERP_TEST_WARNING /* tests/test_layouts.py: a build with compiler output */
+#warning "clinterp test: a compiler warning"
+#endif
+
 #if REAL_IS_DOUBLE
 #pragma OPENCL EXTENSION cl_khr_fp64 : enable
 typedef double real_t;
