@@ -8,7 +8,8 @@
     clinterp correct -m MODEL INPUT [OUTPUT] [--chunk N] [--device D] [--outside MODE]
                  [--in-place] [--new-offset] [--keep-normals] [--serial]
     clinterp correct -m MODEL INPUT... -O DIR [-j N | --scheduler tcp://HOST:8786|local:N] [...]
-    clinterp devices
+    clinterp devices [-v] [--device D]
+    clinterp tune [--device D] [--families F1,F2] [--dtypes float32,float64] [--dry-run]
     clinterp selfcheck [--device D] [--points N] [--variant lanes|scalar|both]
     clinterp demo [--points 10000000] [--degree 5] [--device D]
     clinterp bench [ARGS ...]
@@ -593,13 +594,57 @@ def _correct_many(args: argparse.Namespace, model: Any, files: list[str],
 
 
 def _cmd_devices(args: argparse.Namespace) -> int:
-    from .engine import devices, get_runtime
+    from .engine import FAMILIES, devices, get_runtime
 
     for d in devices():
         print(d)
+    rt = get_runtime(_resolve_device(args.device) if args.device is not None else None)
     print(f"default: {get_runtime(None).name}"
           + (f" (CLINTERP_DEVICE={os.environ['CLINTERP_DEVICE']})"
              if os.environ.get("CLINTERP_DEVICE") else ""))
+    tuned = rt.tuned()
+    print(f"\nkernel layouts on {rt.name} (points per work-item x work-items per group; "
+          f"variant {rt.variant}; tuning file: "
+          f"{'used' if tuned else 'none'}):")
+    dts = [np.dtype(np.float32)] + ([np.dtype(np.float64)] if rt.fp64 else [])
+    print(f"  {'family':17s} " + "".join(f"{dt.name:29s}" for dt in dts) + "computes")
+    for fam, info in FAMILIES.items():
+        cells = []
+        for dt in dts:
+            lay = rt.layout(fam, dt)
+            cell = f"{lay.lanes:2d} x {lay.local_size:3d} ({lay.origin})"
+            cells.append(f"{cell:29s}")
+        print(f"  {fam:17s} " + "".join(cells) + info.doc)
+    if args.verbose:
+        from .tune import build_families
+
+        build_families(rt)
+        print("\nbuild logs (compiler output of the default builds; CLINTERP_DEBUG=1 prints "
+              "them as they happen):")
+        if not rt.build_logs:
+            print("  (the compiler printed nothing)")
+        for label, log in rt.build_logs.items():
+            print(f"-- {label}")
+            print("\n".join("   " + line for line in log.splitlines()))
+    return 0
+
+
+def _cmd_tune(args: argparse.Namespace) -> int:
+    from .engine import get_runtime
+    from .tune import format_table, tune
+
+    rt = get_runtime(_resolve_device(args.device) if args.device is not None else None)
+    families = args.families.split(",") if args.families else None
+    dtypes = args.dtypes.split(",")
+    for d in dtypes:
+        if d not in ("float32", "float64"):
+            raise UserError(f"--dtypes takes float32 and/or float64, got {d!r}")
+    print(f"tuning {rt.name}: {args.points or 'default'} points per call, median of "
+          f"{args.repeat} calls per layout", file=sys.stderr)
+    rows, path = tune(rt, families=families, dtypes=dtypes, points=args.points,
+                      repeat=args.repeat, save=not args.dry_run,
+                      progress=lambda line: print(line, file=sys.stderr, flush=True))
+    print(format_table(rows, rt.name, path))
     return 0
 
 
@@ -828,9 +873,34 @@ def build_parser() -> argparse.ArgumentParser:
                    "the same output)")
     p.set_defaults(func=_cmd_correct)
 
-    p = sub.add_parser("devices", help="list the OpenCL devices",
-                       description="List the OpenCL devices and the default one.")
+    p = sub.add_parser("devices", help="list the OpenCL devices and the kernel layouts",
+                       description="List the OpenCL devices (with their native vector widths), "
+                       "the default one, and the layout each kernel family uses there.")
+    p.add_argument("--device", default=None,
+                   help="device whose layouts to show (default: the default device)")
+    p.add_argument("-v", "--verbose", action="store_true",
+                   help="also build each kernel family and show the compiler's output")
     p.set_defaults(func=_cmd_devices)
+
+    p = sub.add_parser(
+        "tune", help="time the kernel layouts on a device and keep the fastest",
+        description="Time the candidate layouts (points per work-item, work-group size) of "
+        "every kernel family and dtype on the device and store the winners in a per-device "
+        "tuning file in the user's cache directory (keyed by device, driver and clinterp "
+        "version); the runtime uses it from then on (CLINTERP_TUNING=0 ignores it). Prints "
+        "the chosen layouts with the speed-up over the default (the native vector width).")
+    p.add_argument("--device", default=None,
+                   help="OpenCL device: index or name substring (see `clinterp devices`)")
+    p.add_argument("--families", default=None, metavar="F1,F2",
+                   help="kernel families to tune (default all; names: `clinterp devices`)")
+    p.add_argument("--dtypes", default="float32,float64", help="default float32,float64")
+    p.add_argument("--points", type=_positive_int, default=None,
+                   help="points per timed call (default 1000000 on CPUs, 4000000 elsewhere)")
+    p.add_argument("--repeat", type=_positive_int, default=5,
+                   help="timed calls per layout, the median counts (default 5)")
+    p.add_argument("--dry-run", action="store_true",
+                   help="measure and print, but do not write the tuning file")
+    p.set_defaults(func=_cmd_tune)
 
     p = sub.add_parser(
         "selfcheck", help="check every kernel on a device against the numpy reference",
@@ -918,6 +988,9 @@ def _main(argv: list[str]) -> int:
                 return 0
             return _cmd_bench(rest)
         args = parser.parse_args(argv)
+        from ._env import check_environment
+
+        check_environment()  # every CLINTERP_* setting, before any work
         return int(args.func(args))
     except Terminated as exc:
         print(f"clinterp {command}: terminated ({exc.name})", file=sys.stderr)
