@@ -3,6 +3,10 @@
 - ``backend`` fixture: every evaluator test body runs once with the numpy reference and once with
   the OpenCL kernels (on the default device: PoCL here).
 - ``CLINTERP_TEST_SMALL=1`` (set for the Oclgrind pass) caps the large sizes via :func:`size`.
+- ``CLINTERP_SWEEP=1`` runs the ``sweep`` tests (every kernel family at every lane width and
+  size, tests/test_layouts.py); .ci/run does, as a step of its own.
+- ``CLINTERP_TUNING=0``: a tuning file in the user's cache (``clinterp tune``) does not change
+  the layouts the tests run.
 - ``CLINTERP_OCLGRIND_LOG=path`` (set by .ci/run under Oclgrind): after every test, anything
   Oclgrind logged (invalid access, data race) fails that test.
 - Hypothesis: the ``ci`` profile (derandomised) is active when ``CI`` is set.
@@ -45,11 +49,24 @@ else:
     settings.load_profile("dev")
 
 SMALL = os.environ.get("CLINTERP_TEST_SMALL", "") == "1"
+os.environ.setdefault("CLINTERP_TUNING", "0")
 
 
 def size(n: int, small: int = 64) -> int:
     """``n`` normally; ``min(n, small)`` in the small (Oclgrind) pass."""
     return min(n, small) if SMALL else n
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """``sweep`` tests (every lane width at every size: minutes) run with ``CLINTERP_SWEEP=1``,
+    as .ci/run's separate step does; otherwise they are skipped with that reason."""
+    if os.environ.get("CLINTERP_SWEEP") == "1":
+        return
+    skip = pytest.mark.skip(reason="the full lane-width sweep runs with CLINTERP_SWEEP=1 "
+                            "(.ci/run's sweep step)")
+    for item in items:
+        if "sweep" in item.keywords:
+            item.add_marker(skip)
 
 
 @pytest.fixture(params=["numpy", "opencl"])

@@ -451,8 +451,13 @@ def test_devices() -> None:
     r = run("devices")
     assert r.returncode == 0, r.stderr
     lines = r.stdout.splitlines()
-    assert lines[:-1] == [str(d) for d in clinterp.devices()]
-    assert lines[-1].startswith("default: ")
+    devs = [str(d) for d in clinterp.devices()]
+    assert lines[:len(devs)] == devs
+    assert lines[len(devs)].startswith("default: ")
+    # then the layout of every kernel family on the default device
+    table = "\n".join(lines[len(devs) + 1:])
+    assert "kernel layouts on" in table and "tensor_bernstein" in table
+    assert r.stderr == ""
 
 
 def test_demo_small() -> None:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 from conftest import size
@@ -45,7 +47,10 @@ def test_variants_share_the_device_and_pick_the_layout():
     scalar = rt.with_variant("scalar")
     assert scalar.lanes(np.float32) == 1 and scalar.local_size(16) <= 64
     lanes = rt.with_variant("lanes")
-    assert lanes.lanes(np.float32) == 16 and lanes.lanes(np.float64) == 8
+    # the device's native widths (AVX2 8/4, AVX-512 16/8), unless CLINTERP_LANES forces one
+    want = os.environ.get("CLINTERP_LANES", "").strip()
+    for dt in (np.float32, np.float64):
+        assert lanes.lanes(dt) == (int(want) if want else lanes.native_lanes[np.dtype(dt)])
     assert lanes.local_size(16) == 16
     with pytest.raises(ValueError, match="variant must be one of"):
         rt.with_variant("simd")
