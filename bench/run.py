@@ -159,6 +159,21 @@ def _git_commit() -> str:
         return "unknown"
 
 
+def _cpu_flags() -> str:
+    """The SIMD flags of /proc/cpuinfo that decide the kernels' layouts (avx2, fma, avx512f...)."""
+    try:
+        text = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return platform.machine()
+    for line in text.splitlines():
+        if line.startswith(("flags", "Features")):
+            have = set(line.split(":", 1)[1].split())
+            keep = ("sse4_2", "avx", "avx2", "fma", "avx512f", "avx512dq", "avx512bw",
+                    "avx512vl", "asimd", "sve")
+            return " ".join(f for f in keep if f in have) or "(none of the SIMD flags)"
+    return platform.machine()
+
+
 def environment(rt: Any) -> dict[str, Any]:
     """Machine, device, driver and package versions of this run.
 
@@ -180,6 +195,7 @@ def environment(rt: Any) -> dict[str, Any]:
         "host": platform.node(),
         "os": platform.platform(),
         "cpu": _cpu_model(),
+        "cpu_flags": _cpu_flags(),
         "cpu_count": os.cpu_count(),
         "python": platform.python_version(),
         "clinterp": f"{clinterp.__version__} ({_git_commit()})",
@@ -195,6 +211,14 @@ def environment(rt: Any) -> dict[str, Any]:
         "platform_version": dev.platform.version.strip(),
         "compute_units": int(dev.max_compute_units),
         "fp64": bool(rt.fp64),
+        "native_vector_width": (f"float {rt.native_lanes[np.dtype(np.float32)]}, "
+                                f"double {rt.native_lanes[np.dtype(np.float64)]}"),
+        "layouts": "; ".join(
+            f"{fam} " + "/".join(f"{lay.lanes}x{lay.local_size}" for lay in
+                                 (rt.layout(fam, np.float32), rt.layout(fam, np.float64)))
+            for fam in ("bspline", "bezier", "tensor_bernstein", "grid")
+        ) + " (float32/float64: lanes x work-group; origin "
+        + rt.layout("tensor_bernstein", np.float32).origin + ")",
         "env": {
             k: v for k, v in sorted(os.environ.items()) if k.startswith(("CLINTERP_", "POCL_"))
         },
@@ -700,6 +724,9 @@ def format_env(env: dict[str, Any], probe: dict[str, Any] | None) -> str:
         lines.append(
             f"probe: multiply-add peak {probe['peak_gflops_f32']:.1f} GFLOP/s float32, "
             f"{probe['peak_gflops_f64']:.1f} GFLOP/s float64; copy {probe['copy_gbs']:.1f} GB/s"
+            + (f" (peak at width {probe['peak_width_f32']} float32, "
+               f"{probe['peak_width_f64']} float64: the best of widths 1-16)"
+               if probe.get("peak_width_f32") else "")
             + (" (best of the runs before and after the cases)" if "runs" in probe else "")
         )
     return "\n".join(lines)
@@ -904,6 +931,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             k: max((r[k] for r in runs if math.isfinite(r[k])), default=math.nan)
             for k in ("peak_gflops_f32", "peak_gflops_f64", "copy_gbs")
         }
+        for tag in ("f32", "f64"):  # the width and chains of the run that gave the peak
+            best = max(runs, key=lambda r, t=tag: r.get(f"peak_gflops_{t}", -1.0)
+                       if math.isfinite(r.get(f"peak_gflops_{t}", math.nan)) else -1.0)
+            for k in (f"peak_width_{tag}", f"peak_nacc_{tag}"):
+                if k in best:
+                    probe_d[k] = best[k]
         probe_d["runs"] = runs
         for r in rows:
             add_fractions(r, probe_d)

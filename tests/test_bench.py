@@ -338,11 +338,116 @@ def test_probe_small() -> None:
     assert res.peak_gflops_f32 > 0 and math.isfinite(res.peak_gflops_f32)
     assert res.copy_gbs > 0 and res.copy_bytes == 2 * (1 << 14)
     assert res.as_dict()["items"] == 64
+    assert res.nacc_tried == (4,) and res.local_size >= 1
+    tags = ["f32"] + (["f64"] if math.isfinite(res.peak_gflops_f64) else [])
+    for tag in tags:
+        per = getattr(res, f"per_width_{tag}")
+        native = getattr(res, f"native_width_{tag}")
+        # every width, the native one among them; the peak is the best of them, and says where
+        assert set(per) == {1, 2, 4, 8, 16} | ({native} if native in (1, 2, 4, 8, 16) else set())
+        assert all(g > 0 and math.isfinite(g) for g in per.values())
+        peak, width = getattr(res, f"peak_gflops_{tag}"), getattr(res, f"peak_width_{tag}")
+        assert peak == max(per.values()) == per[width]
+        assert getattr(res, f"peak_nacc_{tag}") == getattr(res, f"per_width_nacc_{tag}")[width]
+        # 4 registers in flight: 4 chains up to the native width, fewer for wider vectors
+        for w, k in getattr(res, f"per_width_nacc_{tag}").items():
+            assert k == -(-4 // -(-w // max(1, native)))
+    assert f"float32: {res.peak_gflops_f32:.1f} GFLOP/s at width" in res.summary()
+    json.dumps(res.as_dict())
+
+
+@pytest.mark.kernel
+def test_probe_chains_and_local_size(monkeypatch: pytest.MonkeyPatch,
+                                     capfd: pytest.CaptureFixture[str]) -> None:
+    import pyopencl as cl
+
+    launches: list[Any] = []
+    orig = cl.enqueue_nd_range_kernel
+
+    def spy(queue: Any, kernel: Any, gsize: Any, lsize: Any, *args: Any, **kwargs: Any) -> Any:
+        launches.append((kernel.function_name, tuple(gsize), lsize))
+        return orig(queue, kernel, gsize, lsize, *args, **kwargs)
+
+    monkeypatch.setattr(cl, "enqueue_nd_range_kernel", spy)
+    # 1 and 16 chains (the results of every chain are checked), at a global size that is not
+    # a multiple of the work-group
+    res = probe(items=40, iters=4, nacc=(1, 16), widths=(1, 16), copy_bytes=1 << 12, repeat=1,
+                local_size=16)
+    assert res.local_size == 16 and launches
+    assert all(lsize == (16,) and gsize[0] % 16 == 0 for _, gsize, lsize in launches)
+    assert {name for name, _, _ in launches} >= {"peak_f32_n1", "peak_f32_n16", "copy_f4"}
+    assert set(res.per_width_f32) >= {1, 16}
+    # nothing of the builds reaches the terminal
+    out, err = capfd.readouterr()
+    assert out == "" and err == ""
+
+
+def test_probe_captures_compiler_output(capfd: pytest.CaptureFixture[str]) -> None:
+    import os
+
+    from bench.probe import _captured_fd2
+
+    sink: list[str] = []
+    with _captured_fd2(sink):
+        os.write(2, b"3 warnings generated.\n")
+    assert sink == ["3 warnings generated.\n"]
+    assert capfd.readouterr().err == ""
+    # when the body fails, what it wrote goes to the real stderr (it may explain the failure)
+    with pytest.raises(RuntimeError, match="boom"), _captured_fd2(sink):
+        os.write(2, b"error: bad kernel\n")
+        raise RuntimeError("boom")
+    assert "error: bad kernel" in capfd.readouterr().err and len(sink) == 1
+
+
+@pytest.mark.kernel
+def test_probe_builds_are_quiet(capfd: pytest.CaptureFixture[str]) -> None:
+    import warnings
+
+    import pyopencl as cl
+
+    from bench.probe import _build
+    from clinterp.engine import get_runtime
+
+    rt = get_runtime(None)
+    src = "#warning clinterp probe test\nkernel void k(global float *o) { o[0] = 1.0f; }\n"
+    logs: dict[str, list[str]] = {}
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        _build(cl, rt.context, rt.device, src, [], logs, "test")
+    assert not [w for w in caught if issubclass(w.category, cl.CompilerWarning)]
+    out, err = capfd.readouterr()
+    assert out == "" and err == ""
+    # what the compiler said is kept (PoCL: "1 warning generated." on fd 2, the build log)
+    assert all(whats == ["test"] for whats in logs.values())
+    assert "warning" in "\n".join(logs) or not logs
+
+
+def test_probe_expected_sum_matches_the_chains() -> None:
+    from bench.probe import _expected_sum
+
+    gids = np.arange(3)
+    for nacc in (1, 8, 16):
+        want = np.zeros(3)
+        for k in range(nacc):
+            a = 0.5 + gids + 0.125 * k
+            for _ in range(20):
+                a = a * 0.9 + 0.1
+            want += a
+        np.testing.assert_allclose(_expected_sum(gids, 20, nacc, 0.9, 0.1, 0.5), want,
+                                   rtol=1e-13)
 
 
 def test_probe_rejects_bad_arguments() -> None:
-    with pytest.raises(ValueError, match=r"nacc must be in \[1, 8\], got 9"):
-        probe(nacc=9)
+    with pytest.raises(ValueError, match=r"nacc must be in \[1, 16\], got 17"):
+        probe(nacc=17)
+    with pytest.raises(ValueError, match=r"nacc must be in \[1, 16\], got 0"):
+        probe(nacc=(8, 0))
+    with pytest.raises(ValueError, match=r"nacc must not be empty"):
+        probe(nacc=())
+    with pytest.raises(ValueError, match=r"widths must be among \(1, 2, 4, 8, 16\), got 3"):
+        probe(widths=(3, 8))
+    with pytest.raises(ValueError, match=r"local_size must be >= 1, got 0"):
+        probe(local_size=0)
     with pytest.raises(ValueError, match=r"items must be >= 16, got 4"):
         probe(items=4)
     with pytest.raises(TypeError, match=r"iters must be an integer, got 'x'"):
