@@ -40,6 +40,12 @@ MAX_KERNEL_DEGREE = 64
 MAX_KERNEL_RATIONAL_NU = 16
 
 
+def _streaming(degree: int, dim: int) -> bool:
+    """Whether a curve is cheap enough per point that memory traffic bounds the kernel (see
+    :meth:`clinterp.engine.Runtime.layout`; measured at 3-D, degrees 1-15)."""
+    return degree <= 7 and dim <= 4
+
+
 def _private_bytes(degree: int, dim: int, vw: int, itemsize: int, nu: int = -1) -> int:
     """Upper bound of one work-item's private arrays in bezier.cl (``nu >= 0``: the rational
     kernel): ``DIM <= 8`` triangles of ``N + 1`` vectors advance together, with the
@@ -146,7 +152,7 @@ def _evaluate_cl(
         return np.zeros((*x.shape, *vshape), dtype=dt)
     rt = engine.get_runtime(device)
     rt.check_dtype(dt)
-    lay = rt.layout("bezier", dt)
+    lay = rt.layout("bezier", dt, streaming=_streaming(degree, dim))
     vw = lay.lanes
     prog = rt.program("bezier", dt, {"N": degree, "DIM": dim, "VW": vw, "BZ_KERNELS": 1})
     (out,) = engine.launch(

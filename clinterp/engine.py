@@ -294,14 +294,22 @@ class Family:
     lanes: bool
     local_size: int
     doc: str
+    #: fewest points per work-item of the default layout (the native width when larger): the
+    #: B-spline kernel gathers knots and coefficients point by point, and more independent
+    #: points per work-item hide the gathers' latency (AVX2, float64, 1e7 points: 4 lanes
+    #: 57, 8 lanes 64 M points/s)
+    min_lanes: int = 1
 
 
 #: every kernel family, by the name used in tuning files and ``clinterp devices``
 FAMILIES: dict[str, Family] = {
     "bezier": Family(True, 16, "Bezier curves, de Casteljau (bezier_eval)"),
-    "bezier_rational": Family(True, 16, "rational Bezier curves (bezier_rational)"),
+    # stores lane by lane, and the division and Leibniz rule per work-item amortise over more
+    # points (AVX2, 2e6 points, degree 3 / 9: float32 8 lanes 344 / 82, 16 lanes 468 / 82;
+    # float64 4 lanes 131 / 27, 16 lanes 182 / 59 M points/s)
+    "bezier_rational": Family(True, 16, "rational Bezier curves (bezier_rational)", 16),
     "bpoly": Family(False, 64, "piecewise Bezier, BPoly layout (bpoly_eval)"),
-    "bspline": Family(True, 64, "B-splines and NURBS curves, de Boor (bspline_eval)"),
+    "bspline": Family(True, 64, "B-splines and NURBS curves, de Boor (bspline_eval)", 8),
     "design_rows": Family(True, 64, "B-spline design matrix rows (design_rows)"),
     "tensor_bernstein": Family(True, 16, "tensor Bernstein, distortion fields (tensor_bernstein)"),
     "tensor_records": Family(True, 16, "LAS/LAZ records corrected in place (float64)"),
@@ -404,7 +412,7 @@ class Runtime:
             self._tuned = tuned
         return self._tuned  # type: ignore[return-value]
 
-    def layout(self, family: str, dtype: Any) -> Layout:
+    def layout(self, family: str, dtype: Any, streaming: bool = False) -> Layout:
         """The layout of kernel family ``family`` (a key of :data:`FAMILIES`) in ``dtype``.
 
         Lanes: 1 on the "scalar" variant when it is forced (``CLINTERP_VARIANT=scalar``,
@@ -413,6 +421,12 @@ class Runtime:
         device's native vector width of ``dtype`` on "lanes" (CPUs). Work-group size: the
         tuning file's (when its lanes are used), else the family's CPU default on "lanes" and
         64 on "scalar", never above the device's limit.
+
+        The native default is at least the family's ``min_lanes``, and with ``streaming=True``
+        (a launch that does little arithmetic per byte moved, e.g. a low-degree Bezier curve) at
+        least one 64-byte cache line of ``dtype`` per vector: the stores then fill whole lines
+        (AVX2, 3-D Bezier, 1e7 points: degree <= 7 gains 4-8 % at 16 float32 / 8 float64
+        lanes, degree 9 loses 5-10 % and degree 15 loses 40 %).
         """
         fam = FAMILIES.get(family)
         if fam is None:
@@ -436,7 +450,10 @@ class Runtime:
             return Layout(tuned["lanes"], min(tuned["local_size"], self.max_work_group), "tuned")
         if scalar:
             return Layout(1, default_local, "scalar")
-        return Layout(self.native_lanes.get(dt, 1), default_local, "native")
+        lanes = max(self.native_lanes.get(dt, 1), fam.min_lanes)
+        if streaming:
+            lanes = max(lanes, 64 // dt.itemsize)
+        return Layout(min(lanes, LANE_WIDTHS[-1]), default_local, "native")
 
     def lanes(self, dtype: Any, family: str | None = None) -> int:
         """Points per work-item of ``family``'s vector kernels in ``dtype`` (see

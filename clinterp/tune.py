@@ -121,8 +121,8 @@ def _tensor_records(rt: engine.Runtime, dt: np.dtype, n: int) -> Callable[[dict]
 def _tensor_bspline(rt: engine.Runtime, dt: np.dtype, n: int) -> Callable[[dict], np.ndarray]:
     from .tensor import tensor_bspline_evaluate_cl
 
-    t = [_knots(10)] * 3
-    c = _rng(8).standard_normal((8, 8, 8, 3)).astype(dt)
+    t = (_knots(10),) * 3
+    c = _rng(8).standard_normal((10, 10, 10, 3)).astype(dt)
     x = _rng(1).random((n, 3)).astype(dt)
     return lambda st: tensor_bspline_evaluate_cl(t, c, 3, x, device=rt, stats=st)
 
@@ -164,7 +164,7 @@ WORKLOADS: dict[str, tuple[tuple[str, Workload], ...]] = {
     "design_rows": (("cubic, 1000 knots", _design_rows),),
     "tensor_bernstein": (("degree 5, 3-D -> 3-D", _tensor_bernstein),),
     "tensor_records": (("degree 5 displacement, LAS records", _tensor_records),),
-    "tensor_bspline": (("cubic, 8^3 coefficients, 3-D -> 3-D", _tensor_bspline),),
+    "tensor_bspline": (("cubic, 10^3 coefficients, 3-D -> 3-D", _tensor_bspline),),
     "grid": (("trilinear, 33^3 nodes, 3 values", _grid),),
     "grid_nearest": (("nearest, 33^3 nodes, 3 values", _grid_nearest),),
     "barycentric": (("tetrahedron, 3 values", _barycentric),),
@@ -326,7 +326,7 @@ def tune(
                 cands.append({"lanes": lanes, "local_size": local, "mpts": rate})
                 return rate
 
-            lane_set = engine.LANE_WIDTHS if info.lanes else (1,)
+            lane_set: tuple[int, ...] = engine.LANE_WIDTHS if info.lanes else (1,)
             if not base.is_cpu:
                 lane_set = tuple(v for v in lane_set if v <= 4)
             for lanes in lane_set:
@@ -339,6 +339,13 @@ def tune(
                     r = trial(best[1], local)
                     if r > best[0]:
                         best = (r, best[1], local)
+            # the default once more, last: the better of its two figures counts (a busy moment
+            # only ever lowers a figure, and the first one of a family was measured first)
+            again, _ = _measure(plain, fam, dt, n, repeat, want)
+            d_rate = max(d_rate, again)
+            cands[0]["mpts"] = d_rate
+            if best[1:] == (d.lanes, d.local_size):
+                best = (d_rate, d.lanes, d.local_size)
             if best[0] < MIN_GAIN * d_rate:
                 best = (d_rate, d.lanes, d.local_size)
             row = TuneRow(fam, dt.name, d.lanes, d.local_size, d_rate, best[1], best[2],
@@ -355,10 +362,10 @@ def tune(
         entries: dict[str, dict[str, dict[str, int]]] = {
             f: {dn: dict(rec) for dn, rec in per.items()} for f, per in old.items()
         }
-        for r in rows:
-            entries.setdefault(r.family, {})[r.dtype] = {"lanes": r.lanes,
-                                                         "local_size": r.local_size}
-        table = [{**asdict(r), "points": n, "repeat": repeat} for r in rows]
+        for done in rows:
+            entries.setdefault(done.family, {})[done.dtype] = {"lanes": done.lanes,
+                                                               "local_size": done.local_size}
+        table = [{**asdict(done), "points": n, "repeat": repeat} for done in rows]
         path = _tuning.save(base.tuning_key(), entries, table)
         base._tuned = False  # read again on the next layout()
     return rows, path

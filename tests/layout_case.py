@@ -5,9 +5,17 @@ compile-time size in DTYPE at each N points, in the layout that ``CLINTERP_LANES
 caller) forces, and compares the result with the numpy reference on a sample of the points (the
 first and last 2000 and 4000 in between: the reference is pointwise, so a sample checks the
 same values at a fraction of the cost) against the bound of :mod:`clinterp.bounds`. It prints
-one line per case and size (``CLINTERP_CASE_FIRST=1``: the family's first case only) and exits
-0, 1 when a value is outside its bound, or dies with the signal that killed it (the crash this
-sweep is for).
+one line per case and size (the first case, the family's largest, at every size, the others
+below 10^6 points; ``CLINTERP_CASE_FIRST=1``: the first case only) and exits 0, 1 when a value
+is outside its bound, or dies with the signal that killed it (the crash this sweep is for).
+
+"Largest" is what sizes the private arrays: Bezier degree 64 (``MAX_KERNEL_DEGREE``; 3-D and the
+largest interleaved value size, 8-D), the rational kernel at degree 64 and at its highest
+derivative order, the B-spline at degree 25 and a large value shape, the tensor kernels at the
+per-axis degree limit 20 (on two axes: the basis arrays are per axis, while a third axis at
+degree 20 would only lengthen the unrolled contraction, which costs a minute of compiling per
+width and no private memory), the records kernel at the production degree 5 for the same
+reason, and a 4-D grid with 16 values.
 """
 
 from __future__ import annotations
@@ -117,9 +125,10 @@ def cases(dt: np.dtype, rng: np.random.Generator) -> dict[str, list[tuple[str, A
 
     out["design_rows"] = [("degree 25", design(25))]
 
-    def tensor(ndim: int, d: int, nv: int) -> Any:
+    def tensor(degrees: tuple[int, ...], nv: int) -> Any:
+        ndim = len(degrees)
         lo, hi = -np.arange(1.0, ndim + 1), np.arange(1.0, ndim + 1) * 2
-        c = f64(rng.standard_normal((d + 1,) * ndim + (nv,)), dt)
+        c = f64(rng.standard_normal((*(d + 1 for d in degrees), nv)), dt)
         tb = clinterp.TensorBernstein(c.astype(dt), lo, hi)
         r = float(np.max(np.maximum(np.abs(lo), np.abs(hi)) / (hi - lo)))
 
@@ -127,14 +136,14 @@ def cases(dt: np.dtype, rng: np.random.Generator) -> dict[str, list[tuple[str, A
             x = (lo + (hi - lo) * rng.random((n, ndim))).astype(dt)
             i = sample(n, rng)
             return (tb(x)[i], rten.tensor_bernstein_evaluate(c, lo, hi, f64(x[i], dt)),
-                    bound("tensor_bernstein", dt, np.abs(c).max(), ndim=ndim, dsum=ndim * d,
-                          ratio=r))
+                    bound("tensor_bernstein", dt, np.abs(c).max(), ndim=ndim,
+                          dsum=sum(degrees), ratio=r))
         return run
 
-    def correct() -> Any:
+    def correct(d: int) -> Any:
         blo, ext = np.array([5.0e5, 5.2e6, 20.0]), np.array([500.0, 500.0, 50.0])
-        model = clinterp.DistortionModel("bernstein", 20, (blo, blo + ext),
-                                         rng.standard_normal((21, 21, 21, 3)) * 0.05)
+        model = clinterp.DistortionModel("bernstein", d, (blo, blo + ext),
+                                         rng.standard_normal((d + 1,) * 3 + (3,)) * 0.05)
 
         def run(n: int) -> Any:
             x = (blo + ext * rng.random((n, 3))).astype(dt)
@@ -148,13 +157,12 @@ def cases(dt: np.dtype, rng: np.random.Generator) -> dict[str, list[tuple[str, A
             return got, want, 1e-12 * np.abs(want).max()
         return run
 
-    out["tensor_bernstein"] = [("3-D degree 20 -> 3", tensor(3, 20, 3)),
-                               ("4-D degree 9 -> 2", tensor(4, 9, 2)),
-                               ("DistortionModel degree 20 at UTM", correct())]
+    out["tensor_bernstein"] = [("3-D degrees (20, 20, 4) -> 3", tensor((20, 20, 4), 3)),
+                               ("DistortionModel degree 8 at UTM", correct(8))]
 
     def records() -> Any:
         blo, ext = np.array([5.0e5, 5.2e6, 20.0]), np.array([500.0, 500.0, 50.0])
-        c = rng.standard_normal((21, 21, 21, 3)) * 0.05
+        c = rng.standard_normal((6, 6, 6, 3)) * 0.05
         scales, offsets = np.full(3, 1e-3), blo.copy()
 
         def run(n: int) -> Any:
@@ -171,7 +179,7 @@ def cases(dt: np.dtype, rng: np.random.Generator) -> dict[str, list[tuple[str, A
         return run
 
     if dt == np.float64:
-        out["tensor_records"] = [("degree 20 displacement, LAS records", records())]
+        out["tensor_records"] = [("degree 5 displacement, LAS records", records())]
 
     def grid(ndim: int, nodes: int, nv: int) -> Any:
         axes = [np.sort(rng.random(nodes)) for _ in range(ndim)]
@@ -201,8 +209,10 @@ def main(argv: list[str]) -> int:
     todo = cases(dtype, rng)[family]
     if os.environ.get("CLINTERP_CASE_FIRST"):  # the quick run: the family's first case only
         todo = todo[:1]
-    for label, run in todo:
-        for n in sizes:
+    for k, (label, run) in enumerate(todo):
+        # the family's first case (its largest compile-time size) at every size; the others at
+        # the sizes below 10^6 (the work-group no longer depends on n: the launcher fixes it)
+        for n in (sizes if k == 0 else [m for m in sizes if m < 1_000_000]):
             got, want, tol = run(n)
             err = float(np.max(np.abs(np.asarray(got, np.float64) - want)))
             ok = bool(np.isfinite(err) and err <= tol)

@@ -98,6 +98,25 @@ def test_default_layout_is_the_native_width(monkeypatch: pytest.MonkeyPatch) -> 
     assert info.native_float >= 1 and f"native vector width float {info.native_float}" in str(info)
 
 
+def test_family_minimum_and_streaming_rule(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delenv("CLINTERP_LANES", raising=False)
+    base = engine.get_runtime()
+    rt = engine.Runtime(base.device, base.context, base.queue).with_variant("lanes")
+    for dt in (np.float32, np.float64):
+        native = rt.native_lanes[np.dtype(dt)]
+        # the B-spline family takes at least 8 points per work-item
+        assert rt.layout("bspline", dt).lanes == min(16, max(native, 8))
+        # a streaming launch fills a 64-byte cache line per vector
+        lay = rt.layout("bezier", dt, streaming=True)
+        assert lay.lanes == min(16, max(native, 64 // np.dtype(dt).itemsize))
+        assert rt.layout("bezier", dt).lanes == native
+    assert clinterp.bezier._streaming(5, 3) and not clinterp.bezier._streaming(15, 3)
+    assert not clinterp.bezier._streaming(5, 8)
+    monkeypatch.setenv("CLINTERP_LANES", "2")  # the override wins over both rules
+    assert rt.layout("bezier", np.float32, streaming=True).lanes == 2
+    assert rt.layout("bspline", np.float32).lanes == 2
+
+
 @pytest.mark.parametrize("value", ["3", "32", "0", "eight", "-4", "8.0"])
 def test_clinterp_lanes_is_validated(monkeypatch: pytest.MonkeyPatch, value: str) -> None:
     monkeypatch.setenv("CLINTERP_LANES", value)
@@ -267,6 +286,15 @@ def test_tune_writes_a_file_the_runtime_uses(cache_dir: Path) -> None:
     fresh = _fresh(base)
     lay = fresh.layout("bezier", np.float32)
     assert lay.origin == "tuned" and (lay.lanes, lay.local_size) == (bez.lanes, bez.local_size)
+
+
+def test_every_tuning_workload_runs() -> None:
+    # what `clinterp devices -v` builds, and what `clinterp tune` times, family by family
+    from clinterp import tune
+
+    rt = engine.get_runtime()
+    assert set(tune.WORKLOADS) == set(engine.FAMILIES)
+    tune.build_families(rt)
 
 
 def test_tune_command(cache_dir: Path) -> None:
