@@ -21,7 +21,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import statistics
 import subprocess
 import sys
@@ -35,29 +34,6 @@ WIDTHS = (1, 2, 4, 8, 16)
 CASE_FAMILY = {"bspline3": ("bspline", False), "bezier5": ("bezier", True),
                "bezier15": ("bezier", False), "tensor5": ("tensor_bernstein", False),
                "trilinear": ("grid", False)}
-
-
-def _cpu_flags() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("flags"):
-                flags = set(line.split(":", 1)[1].split())
-                keep = [f for f in ("sse4_2", "avx", "avx2", "fma", "avx512f", "avx512dq",
-                                    "avx512bw", "avx512vl", "neon", "asimd") if f in flags]
-                return " ".join(keep)
-    except OSError:
-        pass
-    return platform.machine()
-
-
-def _cpu_name() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor()
 
 
 def _run(run_py: Path, env: dict[str, str], args: list[str]) -> tuple[int, dict, str]:
@@ -94,6 +70,7 @@ def main(argv: list[str] | None = None) -> int:
               "--dtypes", args.dtypes, "--repeat", str(args.repeat)]
     sys.path.insert(0, str(HERE.parent))
     from bench.cases import CASES
+    from bench.run import _cpu_flags, _cpu_model
 
     # one process per case, so that a configuration that crashes loses that case only
     case_names = args.cases.split(",") if args.cases else list(CASES)
@@ -150,7 +127,7 @@ def main(argv: list[str] | None = None) -> int:
                 if same_as_default(w, key):
                     vals += runs(f"L{w}", key)
         return statistics.median(vals) if vals else None
-    head = [f"cpu: {_cpu_name()} ({os.cpu_count()} CPUs; flags: {_cpu_flags()})",
+    head = [f"cpu: {_cpu_model()} ({os.cpu_count()} CPUs; flags: {_cpu_flags()})",
             f"device: {rt.name}, native vector width float {rt.native_lanes[np.dtype('f4')]} "
             f"double {rt.native_lanes[np.dtype('f8')]}",
             f"runs: bench/run.py {' '.join(common)} --cases CASE (one process per case and "
