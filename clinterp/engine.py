@@ -455,23 +455,20 @@ class Runtime:
             lanes = max(lanes, 64 // dt.itemsize)
         return Layout(min(lanes, LANE_WIDTHS[-1]), default_local, "native")
 
-    def lanes(self, dtype: Any, family: str | None = None) -> int:
-        """Points per work-item of ``family``'s vector kernels in ``dtype`` (see
-        :meth:`layout`); without a family, the layout of a vector family with no tuning."""
-        if family is not None:
-            return self.layout(family, dtype).lanes
-        if self.variant == "scalar" and (self.forced_variant or _env_lanes() is None):
-            return 1
+    def lanes(self, dtype: Any) -> int:
+        """Points per work-item of a vector kernel in ``dtype`` without family rules or tuning:
+        1 on the "scalar" variant (unless ``CLINTERP_LANES`` is set on the device's own
+        variant), else ``CLINTERP_LANES`` or the device's native width. Launchers use
+        :meth:`layout`."""
         env = _env_lanes()
+        if self.variant == "scalar" and (self.forced_variant or env is None):
+            return 1
         return env if env is not None else self.native_lanes.get(np.dtype(dtype), 1)
 
-    def local_size(self, lanes_default: int, family: str | None = None,
-                   dtype: Any = None) -> int:
-        """Work-group size: ``family``'s (see :meth:`layout`) when given, else the module's
-        CPU value on "lanes" and 64 work-items (two warps / one wavefront) on "scalar", bounded
-        by the device's limit."""
-        if family is not None:
-            return self.layout(family, np.float32 if dtype is None else dtype).local_size
+    def local_size(self, lanes_default: int) -> int:
+        """Work-group size of a launch with no family: ``lanes_default`` on "lanes", 64
+        work-items (two warps / one wavefront) on "scalar", bounded by the device's limit.
+        Launchers use :meth:`layout`."""
         if self.variant == "scalar":
             return max(1, min(64, self.max_work_group))
         return max(1, min(lanes_default, self.max_work_group))
